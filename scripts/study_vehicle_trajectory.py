@@ -76,9 +76,12 @@ def starved_frames(obs: dict) -> dict[str, int]:
     return out
 
 
+POSITION_SPACING: list[str] = []
+
+
 def adjust(bacal: str, d: str, obs: str, spacing: str,
            prior: str | None = None) -> tuple[dict, str]:
-    extra = ["--motion-prior", prior] if prior else []
+    extra = (["--motion-prior", prior] if prior else []) + POSITION_SPACING
     p = run(
         [bacal, "adjust", obs, "--initial", os.path.join(d, "initial.json"),
          "--truth", os.path.join(d, "truth.json"), "--compare", "--knot-spacing", spacing,
@@ -145,6 +148,8 @@ def main() -> int:
     ap.add_argument("--bacal", default=os.path.join(ROOT, "target", "release", "bacal"))
     ap.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1-24"))
     ap.add_argument("--knot-spacing", default="auto")
+    ap.add_argument("--position-knot-spacing", default=None,
+                    help="auto|same|SECONDS (bacal's default when omitted)")
     ap.add_argument("--motion-prior", default=None,
                     help="SIGMA_ACC[,SIGMA_ANGACC] (m/s², rad/s²) for the B-spline")
     ap.add_argument("--noise-draws", type=int, default=0)
@@ -153,6 +158,8 @@ def main() -> int:
     ap.add_argument("--noise-seed", type=int, default=12345)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    if a.position_knot_spacing:
+        POSITION_SPACING.extend(["--position-knot-spacing", a.position_knot_spacing])
     if not os.path.exists(a.bacal):
         print(f"error: no bacal at {a.bacal} (cargo build --release -p ba-cli)", file=sys.stderr)
         return 2

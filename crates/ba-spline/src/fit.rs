@@ -51,7 +51,7 @@ pub const FIT_MAX_ITERATIONS: usize = 20;
 pub struct FitReport {
     /// Number of poses fitted.
     pub frames: usize,
-    /// Number of controls of the trajectory.
+    /// Number of control rotations of the trajectory.
     pub controls: usize,
     /// Root mean square of the rotation error `|Log(Q(τ_f) Q_f⁻¹)|`, radians.
     pub rms_rotation_rad: f64,
@@ -71,10 +71,13 @@ pub fn fit(times_s: &[f64], poses: &[Pose], dt_s: f64) -> Result<BSplineTrajecto
     fit_with_report(times_s, poses, dt_s).map(|(trajectory, _)| trajectory)
 }
 
-/// A frame of the fit: its segment and the target rotation and centre.
+/// A frame of the fit: its rotation segment `(ir, ur)`, its position segment `(ip, up)`, and
+/// the target rotation and centre.
 struct Sample {
-    i: usize,
-    u: f64,
+    ir: usize,
+    ur: f64,
+    ip: usize,
+    up: f64,
     rotation: UnitQuaternion<f64>,
     centre: Vector3<f64>,
 }
@@ -154,6 +157,19 @@ pub fn fit_on_knots(
     knots: &UniformKnots,
     prior_weight: f64,
 ) -> Result<(BSplineTrajectory, FitReport)> {
+    fit_on_split_knots(times_s, poses, knots, knots, prior_weight)
+}
+
+/// [`fit_on_knots`] with the rotations on `rotation_knots` and the centres on
+/// `position_knots` ([`BSplineTrajectory::split`]); both ranges must contain every time. The
+/// two fits are independent (step 2 for the centres, step 3 for the rotations).
+pub fn fit_on_split_knots(
+    times_s: &[f64],
+    poses: &[Pose],
+    rotation_knots: &UniformKnots,
+    position_knots: &UniformKnots,
+    prior_weight: f64,
+) -> Result<(BSplineTrajectory, FitReport)> {
     if !(prior_weight.is_finite() && prior_weight >= 0.0) {
         return Err(Error::Invalid(format!(
             "the fit's prior weight must be finite and ≥ 0, got {prior_weight}"
@@ -164,41 +180,46 @@ pub fn fit_on_knots(
     order.sort_by(|&a, &b| times_s[a].total_cmp(&times_s[b]));
     let times: Vec<f64> = order.iter().map(|&f| times_s[f]).collect();
     let frames: Vec<Pose> = order.iter().map(|&f| poses[f]).collect();
-    let n = knots.n_controls();
 
     let samples = times
         .iter()
         .zip(&frames)
         .map(|(&t, p)| {
-            let (i, u) = knots.segment(t)?;
+            let (ir, ur) = rotation_knots.segment(t)?;
+            let (ip, up) = position_knots.segment(t)?;
             Ok(Sample {
-                i,
-                u,
+                ir,
+                ur,
+                ip,
+                up,
                 rotation: p.rotation,
                 centre: -(p.rotation.inverse() * p.translation),
             })
         })
         .collect::<Result<Vec<_>>>()?;
 
-    let (mut rotations, start_centres): (Vec<_>, Vec<_>) = (0..n)
-        .map(|k| interpolate(&times, &samples, knots.control_time(k)))
-        .unzip();
+    let mut rotations: Vec<UnitQuaternion<f64>> = (0..rotation_knots.n_controls())
+        .map(|k| interpolate(&times, &samples, rotation_knots.control_time(k)).0)
+        .collect();
+    let start_centres: Vec<Vector3<f64>> = (0..position_knots.n_controls())
+        .map(|k| interpolate(&times, &samples, position_knots.control_time(k)).1)
+        .collect();
     let centres = fit_centres(&samples, &start_centres, prior_weight)?;
     let start_rotations = rotations.clone();
     let prior = (prior_weight > 0.0).then_some((prior_weight, start_rotations.as_slice()));
     let rotation_iterations = fit_rotations(&samples, &mut rotations, prior)?;
 
-    let controls = rotations
-        .iter()
-        .zip(&centres)
-        .map(|(q, c)| Pose::new(*q, -(q * c)))
-        .collect();
-    let trajectory = BSplineTrajectory::new(knots.t0(), knots.dt(), controls)?;
+    let trajectory = BSplineTrajectory::split(
+        *rotation_knots,
+        rotations.clone(),
+        *position_knots,
+        centres.clone(),
+    )?;
 
     let (mut sum_r, mut max_r, mut sum_p, mut max_p) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
     for s in &samples {
-        let q = crate::so3::evaluate(&array4(&rotations, s.i), s.u);
-        let c = r3::evaluate(&array4(&centres, s.i), s.u);
+        let q = crate::so3::evaluate(&array4(&rotations, s.ir), s.ur);
+        let c = r3::evaluate(&array4(&centres, s.ip), s.up);
         let er = so3::boxminus(&q, &s.rotation).norm();
         let ep = (c - s.centre).norm();
         sum_r += er * er;
@@ -209,7 +230,7 @@ pub fn fit_on_knots(
     let m = samples.len() as f64;
     let report = FitReport {
         frames: samples.len(),
-        controls: n,
+        controls: rotation_knots.n_controls(),
         rms_rotation_rad: (sum_r / m).sqrt(),
         max_rotation_rad: max_r,
         rms_position: (sum_p / m).sqrt(),
@@ -265,13 +286,13 @@ fn fit_centres(
     let mut normal = SymmetricBand::zeros(n, 3);
     let mut rhs = vec![vec![0.0; n]; 3];
     for s in samples {
-        let b = basis::blending(s.u);
+        let b = basis::blending(s.up);
         for m in 0..4 {
             for l in 0..=m {
-                normal.add(s.i + m, s.i + l, b[m] * b[l]);
+                normal.add(s.ip + m, s.ip + l, b[m] * b[l]);
             }
             for (d, col) in rhs.iter_mut().enumerate() {
-                col[s.i + m] += b[m] * s.centre[d];
+                col[s.ip + m] += b[m] * s.centre[d];
             }
         }
     }
@@ -324,7 +345,7 @@ fn rotation_cost(
     let data_cost: f64 = samples
         .iter()
         .map(|s| {
-            let q = crate::so3::evaluate(&array4(rotations, s.i), s.u);
+            let q = crate::so3::evaluate(&array4(rotations, s.ir), s.ur);
             so3::boxminus(&q, &s.rotation).norm_squared()
         })
         .sum();
@@ -345,7 +366,7 @@ fn fit_rotations(
         // The Gauss–Newton right-hand side −Jᵀr, overwritten by the step.
         let mut step = vec![0.0; 3 * n];
         for s in samples {
-            let (q, dq) = crate::so3::evaluate_with_jacobians(&array4(rotations, s.i), s.u);
+            let (q, dq) = crate::so3::evaluate_with_jacobians(&array4(rotations, s.ir), s.ur);
             let r = so3::boxminus(&q, &s.rotation);
             let dr_domega = so3::left_jacobian_inverse(&r);
             let h: [Matrix3<f64>; 4] = std::array::from_fn(|m| dr_domega * dq[m]);
@@ -354,7 +375,7 @@ fn fit_rotations(
                     let block = h[m].transpose() * h[l];
                     for a in 0..3 {
                         for b in 0..3 {
-                            let (row, col) = (3 * (s.i + m) + a, 3 * (s.i + l) + b);
+                            let (row, col) = (3 * (s.ir + m) + a, 3 * (s.ir + l) + b);
                             if row >= col {
                                 normal.add(row, col, block[(a, b)]);
                             }
@@ -363,7 +384,7 @@ fn fit_rotations(
                 }
                 let g = h[m].transpose() * r;
                 for a in 0..3 {
-                    step[3 * (s.i + m) + a] -= g[a];
+                    step[3 * (s.ir + m) + a] -= g[a];
                 }
             }
         }
@@ -467,7 +488,13 @@ mod tests {
             let poses: Vec<Pose> = times.iter().map(|&t| truth.pose(t).unwrap()).collect();
             let (fitted, report) = fit_with_report(&times, &poses, 0.25).unwrap();
             assert_eq!(fitted.time_range(), (lo, hi), "case {case}");
-            for (k, (a, b)) in fitted.controls().iter().zip(truth.controls()).enumerate() {
+            for (k, (a, b)) in fitted
+                .controls()
+                .unwrap()
+                .iter()
+                .zip(&truth.controls().unwrap())
+                .enumerate()
+            {
                 assert!(a.boxminus(b).amax() < 1e-8, "case {case}, control {k}");
             }
             assert!(report.max_rotation_rad < 1e-10 && report.max_position < 1e-10);
@@ -523,7 +550,7 @@ mod tests {
 
         let one = smooth_pose(5.0);
         let traj = fit(&[5.0], &[one], 0.5).unwrap();
-        assert_eq!(traj.controls().len(), 4);
+        assert_eq!(traj.controls().unwrap().len(), 4);
         assert!(traj.pose(5.0).unwrap().boxminus(&one).amax() < 1e-9);
     }
 

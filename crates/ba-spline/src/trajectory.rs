@@ -3,13 +3,15 @@
 //!
 //! # Conventions
 //!
-//! The controls and the evaluated poses are **`body_from_world`** poses (`cam_from_world` when
-//! the body is a camera): `X_body = Q X_world + t`, as the projection needs them. The update of
-//! a control and the tangent of an evaluated pose are both bacal's left update
-//! (see [`ba_core::conventions`]):
+//! The evaluated poses are **`body_from_world`** poses (`cam_from_world` when the body is a
+//! camera): `X_body = Q X_world + t`, as the projection needs them. The controls are the
+//! rotations `Q_k` of `body_from_world` and the body's centres `c_k` in the world frame. Updates
+//! and the tangent of an evaluated pose follow bacal's left update (see
+//! [`ba_core::conventions`]):
 //!
 //! ```text
-//! (Q, t) ⊞ [ω, v] = (Exp(ω) Q, Exp(ω) t + v)
+//! pose      (Q, t) ⊞ [ω, v] = (Exp(ω) Q, Exp(ω) t + v)
+//! rotation  Q_k ⊞ φ_k = Exp(φ_k) Q_k          centre  c_k ⊞ δc_k = c_k + δc_k
 //! ```
 //!
 //! [`BSplineTrajectory::world_from_body`] gives the other convention (the inverse pose) and
@@ -19,7 +21,7 @@
 //!
 //! Rotation and position are splined separately (a split SO(3) × R³ spline): the rotation
 //! `Q` cumulatively in the Lie algebra ([`crate::so3`]), the centre `c = −Qᵀ t` as a standard
-//! cubic B-spline in the world frame ([`crate::r3`]). For `t` in segment `i` with normalised
+//! cubic B-spline of control centres in the world frame ([`crate::r3`]). For `t` in segment `i` with normalised
 //! time `u` (below):
 //!
 //! ```text
@@ -29,16 +31,20 @@
 //! b_3(u) = u³ / 6
 //!
 //! Q(t) = Exp(B̃_3(u) e_3) · Exp(B̃_2(u) e_2) · Exp(B̃_1(u) e_1) · Q_i,   e_j = Log(Q_{i+j} Q_{i+j−1}⁻¹)
-//! c(t) = b_0(u) c_i + b_1(u) c_{i+1} + b_2(u) c_{i+2} + b_3(u) c_{i+3},   c_k = −Q_kᵀ t_k
+//! c(t) = b_0(u) c_i + b_1(u) c_{i+1} + b_2(u) c_{i+2} + b_3(u) c_{i+3}
 //! pose(t) = (Q(t), −Q(t) c(t))
 //! ```
 //!
-//! Each pose depends on the four controls `i..i+3` only. For `world_from_body` rotations
-//! `R = Qᵀ` the rotation curve is Sommer et al.'s `R_i Π Exp(B̃_j Log(R_{i+j−1}ᵀ R_{i+j}))`.
+//! Each pose depends on four control rotations and four control centres only. For
+//! `world_from_body` rotations `R = Qᵀ` the rotation curve is Sommer et al.'s
+//! `R_i Π Exp(B̃_j Log(R_{i+j−1}ᵀ R_{i+j}))`.
 //!
 //! # Knots, segments and the valid time range
 //!
-//! See [`crate::knots`]. With `n` controls, spacing `Δt` and start time `t0`:
+//! Rotations and centres each have their own uniform knots ([`crate::knots`]), the same ones
+//! by default ([`BSplineTrajectory::new`]); [`BSplineTrajectory::split`] gives the centres a
+//! different spacing (a vehicle's position is smoother than its orientation, which pitches and
+//! rolls on its suspension). For each, with `n` controls, spacing `Δt` and start time `t0`:
 //!
 //! ```text
 //! segment i uses controls i, i+1, i+2, i+3,   i = 0 .. n−4
@@ -47,36 +53,36 @@
 //! controls needed for [t_first, t_last] with t0 = t_first:  n = 3 + max(1, ⌈(t_last − t_first)/Δt⌉)
 //! ```
 //!
+//! The trajectory is defined on the intersection of the two ranges. In the formulas above,
+//! `i, u` are the rotation segment for `Q(t)` and the position segment for `c(t)`.
 //! Frames may be at any times inside the range; they need not be evenly spaced.
 //!
 //! # Jacobians
 //!
-//! [`BSplineTrajectory::pose_with_jacobians`] returns, for each of the four controls
-//! `k = i + m`, the 6 × 6 derivative of the evaluated pose's tangent `[ω, v]` with respect to
-//! the control's tangent `[φ_k, ν_k]`, both under the left update above. It is block-diagonal:
+//! [`BSplineTrajectory::pose_with_jacobians`] returns the derivatives of the evaluated pose's
+//! tangent `[ω, v]` with respect to the four control rotations (tangent `φ_k`) and the four
+//! control centres (`δc_k`) of its segments ([`PoseJacobians`]):
 //!
 //! ```text
-//! d[ω, v]/d[φ_k, ν_k] = ⎡ dω/dφ_k            0                 ⎤
-//!                       ⎣ 0                  b_m(u) · Q(t) Q_kᵀ ⎦
+//! d[ω, v]/dφ_k  = ⎡ dω/dφ_k ⎤          d[ω, v]/dδc_k = ⎡ 0               ⎤
+//!                 ⎣ 0       ⎦                          ⎣ −b_m(u) · Q(t)  ⎦
 //! ```
 //!
-//! with `dω/dφ_k` from [`crate::so3`]. The translation block: the update changes a control's
-//! centre by `c_k' = −Q_kᵀ Exp(−φ_k)(Exp(φ_k) t_k + ν_k) = c_k − Q_kᵀ Exp(−φ_k) ν_k`, i.e.
-//! `dc_k = −Q_kᵀ ν_k` to first order and independent of `φ_k`; the curve's centre moves by
-//! `dc = Σ_m b_m dc_{i+m}`; and `t = −Q c` with `Q ← Exp(ω) Q` gives
-//! `Exp(ω) t + v = −Exp(ω) Q (c + dc)`, so `v = −Q(t) dc = Σ_m b_m Q(t) Q_{i+m}ᵀ ν_{i+m}`.
+//! with `dω/dφ_k` from [`crate::so3`]. A rotation update leaves the centre `c(t)` alone, and
+//! `t = −Q c` with `Q ← Exp(ω) Q` is `Exp(ω) t`: no `v`. A centre update moves the curve's
+//! centre by `dc = b_m(u) δc_k`, so `Exp(ω) t + v = −Q (c + dc)` gives `v = −b_m Q(t) δc_k`.
 //!
-//! This is why the trajectory speaks `body_from_world`: the left update of `body_from_world`
-//! is a body-frame update of `world_from_body`, which leaves the world-frame centres alone.
-//! With `world_from_body` and the same left update, every translation block would gain the
-//! coupling terms `−b_m [c_k]×` and `[c(t)]× dω/dφ_k`.
+//! This is why the controls are world-frame centres and the poses `body_from_world`: the left
+//! update of `body_from_world` is a body-frame update of `world_from_body`, which leaves the
+//! world-frame centres alone, so rotations and centres do not couple. With `world_from_body`
+//! and the same left update, the centre blocks would gain the terms `[c(t)]× dω/dφ_k`.
 
 use std::f64::consts::PI;
 use std::ops::Range;
 
 use ba_core::geometry::{Pose, so3};
 use ba_core::{Error, Result};
-use nalgebra::{Matrix6, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::basis;
 use crate::knots::UniformKnots;
@@ -87,16 +93,66 @@ use crate::knots::UniformKnots;
 /// for the motion.
 pub const MAX_CONTROL_STEP_RAD: f64 = 0.9 * PI;
 
-/// A uniform cumulative cubic B-spline trajectory of `body_from_world` poses.
+/// A uniform cumulative cubic B-spline trajectory of `body_from_world` poses: control
+/// rotations on one set of knots, control centres on another (the same by default).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BSplineTrajectory {
-    knots: UniformKnots,
-    controls: Vec<Pose>,
+    rotation_knots: UniformKnots,
+    rotations: Vec<UnitQuaternion<f64>>,
+    position_knots: UniformKnots,
+    centres: Vec<Vector3<f64>>,
+}
+
+/// The derivatives of an evaluated pose's tangent `[ω, v]` (see the module doc): `ω` depends
+/// on the four control rotations only, `v` on the four control centres only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseJacobians {
+    /// `dω/dφ_{i+m}` for the rotation controls `i..i+4` of the rotation segment.
+    pub domega_drotation: [Matrix3<f64>; 4],
+    /// `dv/dc_{j+m} = −b_m(u) Q(t)` for the centre controls `j..j+4` of the position segment.
+    pub dv_dcentre: [Matrix3<f64>; 4],
+}
+
+fn check_rotations(rotations: &[UnitQuaternion<f64>], dt_s: f64) -> Result<()> {
+    for (k, q) in rotations.iter().enumerate() {
+        if !q.coords.iter().all(|v| v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "B-spline control rotation {k} has a non-finite entry: {q}"
+            )));
+        }
+    }
+    for (k, w) in rotations.windows(2).enumerate() {
+        let angle = so3::boxminus(&w[1], &w[0]).norm();
+        if angle > MAX_CONTROL_STEP_RAD {
+            return Err(Error::Invalid(format!(
+                "B-spline control poses {k} and {} differ by a rotation of {:.1}° (more \
+                 than {:.0}°): the knot spacing {dt_s} s is too coarse for the motion; \
+                 use a smaller spacing",
+                k + 1,
+                angle.to_degrees(),
+                MAX_CONTROL_STEP_RAD.to_degrees()
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn check_centres(centres: &[Vector3<f64>]) -> Result<()> {
+    match centres
+        .iter()
+        .position(|c| !c.iter().all(|v| v.is_finite()))
+    {
+        Some(k) => Err(Error::Invalid(format!(
+            "B-spline control centre {k} has a non-finite entry: {:?}",
+            centres[k].as_slice()
+        ))),
+        None => Ok(()),
+    }
 }
 
 impl BSplineTrajectory {
     /// The trajectory with start time `t0_s`, knot spacing `dt_s` and `body_from_world`
-    /// controls (at least 4).
+    /// controls (at least 4), rotations and centres on the same knots.
     ///
     /// Errors for invalid knots ([`UniformKnots::new`]), a non-finite control, or consecutive
     /// controls whose rotations differ by more than [`MAX_CONTROL_STEP_RAD`].
@@ -111,20 +167,53 @@ impl BSplineTrajectory {
                 )));
             }
         }
-        for (k, w) in controls.windows(2).enumerate() {
-            let angle = so3::boxminus(&w[1].rotation, &w[0].rotation).norm();
-            if angle > MAX_CONTROL_STEP_RAD {
-                return Err(Error::Invalid(format!(
-                    "B-spline control poses {k} and {} differ by a rotation of {:.1}° (more \
-                     than {:.0}°): the knot spacing {dt_s} s is too coarse for the motion; \
-                     use a smaller spacing",
-                    k + 1,
-                    angle.to_degrees(),
-                    MAX_CONTROL_STEP_RAD.to_degrees()
-                )));
-            }
+        let rotations = controls.iter().map(|c| c.rotation).collect();
+        let centres = controls.iter().map(centre_of).collect();
+        Self::split(knots, rotations, knots, centres)
+    }
+
+    /// The trajectory with control rotations on `rotation_knots` and world-frame control
+    /// centres on `position_knots` (one control per knot of each). Its valid time range is
+    /// the intersection of the two ranges.
+    ///
+    /// Errors when the counts do not match the knots, the ranges do not overlap, for a
+    /// non-finite control, or consecutive rotations more than [`MAX_CONTROL_STEP_RAD`] apart.
+    pub fn split(
+        rotation_knots: UniformKnots,
+        rotations: Vec<UnitQuaternion<f64>>,
+        position_knots: UniformKnots,
+        centres: Vec<Vector3<f64>>,
+    ) -> Result<Self> {
+        if rotations.len() != rotation_knots.n_controls()
+            || centres.len() != position_knots.n_controls()
+        {
+            return Err(Error::Invalid(format!(
+                "a B-spline with {} rotation and {} position knots got {} rotations and {} centres",
+                rotation_knots.n_controls(),
+                position_knots.n_controls(),
+                rotations.len(),
+                centres.len()
+            )));
         }
-        Ok(BSplineTrajectory { knots, controls })
+        check_rotations(&rotations, rotation_knots.dt())?;
+        check_centres(&centres)?;
+        let (lo, hi) = intersect(&rotation_knots, &position_knots);
+        if lo > hi {
+            return Err(Error::Invalid(format!(
+                "the rotation knots cover [{}, {}] s and the position knots [{}, {}] s: no \
+                 common time",
+                rotation_knots.t0(),
+                rotation_knots.t_end(),
+                position_knots.t0(),
+                position_knots.t_end()
+            )));
+        }
+        Ok(BSplineTrajectory {
+            rotation_knots,
+            rotations,
+            position_knots,
+            centres,
+        })
     }
 
     /// Least-squares fit to `body_from_world` poses at `times_s`; see [`crate::fit::fit`].
@@ -132,78 +221,114 @@ impl BSplineTrajectory {
         crate::fit::fit(times_s, poses, dt_s)
     }
 
-    /// The knots (start time, spacing, number of controls).
-    pub fn knots(&self) -> &UniformKnots {
-        &self.knots
+    /// The knots of the control rotations.
+    pub fn rotation_knots(&self) -> &UniformKnots {
+        &self.rotation_knots
     }
 
-    /// Start time `t0` in seconds.
-    pub fn t0(&self) -> f64 {
-        self.knots.t0()
+    /// The knots of the control centres.
+    pub fn position_knots(&self) -> &UniformKnots {
+        &self.position_knots
     }
 
-    /// Knot spacing `Δt` in seconds.
-    pub fn dt(&self) -> f64 {
-        self.knots.dt()
+    /// Whether rotations and centres share their knots (one control pose per knot).
+    pub fn has_common_knots(&self) -> bool {
+        self.rotation_knots == self.position_knots
     }
 
-    /// The closed valid range `[t0, t0 + (n − 3)·Δt]` in seconds.
+    /// The closed valid range in seconds: where both the rotation and the position curve are
+    /// defined.
     pub fn time_range(&self) -> (f64, f64) {
-        self.knots.time_range()
+        intersect(&self.rotation_knots, &self.position_knots)
     }
 
-    /// The `body_from_world` control poses.
-    pub fn controls(&self) -> &[Pose] {
-        &self.controls
+    /// The control rotations `Q_k` (`body_from_world`).
+    pub fn rotations(&self) -> &[UnitQuaternion<f64>] {
+        &self.rotations
     }
 
-    /// Consumes the trajectory, returning its controls.
-    pub fn into_controls(self) -> Vec<Pose> {
-        self.controls
+    /// The control centres `c_k` in the world frame.
+    pub fn centres(&self) -> &[Vector3<f64>] {
+        &self.centres
     }
 
-    /// Replaces control `k` (for a solver step: `control.boxplus(&delta)`). Errors for `k`
-    /// out of range or a non-finite pose; the step-size limit of [`BSplineTrajectory::new`]
-    /// is not re-checked.
-    pub fn set_control(&mut self, k: usize, control: Pose) -> Result<()> {
-        let n = self.controls.len();
-        let finite = control.rotation.coords.iter().all(|v| v.is_finite())
-            && control.translation.iter().all(|v| v.is_finite());
-        match self.controls.get_mut(k) {
-            Some(slot) if finite => {
-                *slot = control;
-                Ok(())
-            }
-            Some(_) => Err(Error::Invalid(format!(
-                "B-spline control pose {k} has a non-finite entry: {control}"
-            ))),
-            None => Err(Error::Invalid(format!(
-                "control {k} out of range (the trajectory has {n})"
-            ))),
+    /// The `body_from_world` control poses `(Q_k, −Q_k c_k)` when the knots are common
+    /// ([`BSplineTrajectory::has_common_knots`]), `None` otherwise.
+    pub fn controls(&self) -> Option<Vec<Pose>> {
+        self.has_common_knots().then(|| {
+            self.rotations
+                .iter()
+                .zip(&self.centres)
+                .map(|(q, c)| Pose::new(*q, -(q * c)))
+                .collect()
+        })
+    }
+
+    /// Replaces control rotation `k`. Errors for `k` out of range or a non-finite rotation;
+    /// the step-size limit of [`BSplineTrajectory::new`] is not re-checked.
+    pub fn set_rotation(&mut self, k: usize, rotation: UnitQuaternion<f64>) -> Result<()> {
+        check_rotations(&[rotation], self.rotation_knots.dt())?;
+        let n = self.rotations.len();
+        let slot = self.rotations.get_mut(k).ok_or_else(|| {
+            Error::Invalid(format!(
+                "rotation control {k} out of range (the trajectory has {n})"
+            ))
+        })?;
+        *slot = rotation;
+        Ok(())
+    }
+
+    /// Replaces control centre `k`. Errors for `k` out of range or a non-finite centre.
+    pub fn set_centre(&mut self, k: usize, centre: Vector3<f64>) -> Result<()> {
+        check_centres(&[centre])?;
+        let n = self.centres.len();
+        let slot = self.centres.get_mut(k).ok_or_else(|| {
+            Error::Invalid(format!(
+                "centre control {k} out of range (the trajectory has {n})"
+            ))
+        })?;
+        *slot = centre;
+        Ok(())
+    }
+
+    /// The rotation segment and the position segment of `t_s`, each `(i, u)`
+    /// ([`UniformKnots::segment`]). Errors outside [`BSplineTrajectory::time_range`].
+    pub fn segments(&self, t_s: f64) -> Result<((usize, f64), (usize, f64))> {
+        let (lo, hi) = self.time_range();
+        if !(t_s >= lo && t_s <= hi) {
+            return Err(Error::Invalid(format!(
+                "time {t_s} s is outside the B-spline's valid range [{lo}, {hi}] s"
+            )));
         }
+        Ok((
+            self.rotation_knots.segment(t_s)?,
+            self.position_knots.segment(t_s)?,
+        ))
     }
 
-    /// Segment `i` and normalised time `u` of `t_s` ([`UniformKnots::segment`]).
-    pub fn segment(&self, t_s: f64) -> Result<(usize, f64)> {
-        self.knots.segment(t_s)
+    /// The control rotations `i..i+4` and control centres `j..j+4` the pose at `t_s` depends
+    /// on.
+    pub fn control_indices(&self, t_s: f64) -> Result<(Range<usize>, Range<usize>)> {
+        let ((i, _), (j, _)) = self.segments(t_s)?;
+        Ok((i..i + 4, j..j + 4))
     }
 
-    /// The controls `i..i+4` that the pose at `t_s` depends on.
-    pub fn control_indices(&self, t_s: f64) -> Result<Range<usize>> {
-        let (i, _) = self.segment(t_s)?;
-        Ok(i..i + 4)
-    }
-
-    fn centres(&self, i: usize) -> [Vector3<f64>; 4] {
-        let controls: [Pose; 4] = std::array::from_fn(|m| self.controls[i + m]);
-        centres_of(&controls)
+    fn segment_controls(
+        &self,
+        i: usize,
+        j: usize,
+    ) -> ([UnitQuaternion<f64>; 4], [Vector3<f64>; 4]) {
+        (
+            std::array::from_fn(|m| self.rotations[i + m]),
+            std::array::from_fn(|m| self.centres[j + m]),
+        )
     }
 
     /// The `body_from_world` pose at `t_s`. Errors outside [`BSplineTrajectory::time_range`].
     pub fn pose(&self, t_s: f64) -> Result<Pose> {
-        let (i, u) = self.segment(t_s)?;
-        let controls: [Pose; 4] = std::array::from_fn(|m| self.controls[i + m]);
-        Ok(segment_pose(&controls, u))
+        let ((i, ur), (j, up)) = self.segments(t_s)?;
+        let (q, c) = self.segment_controls(i, j);
+        Ok(segment_pose(&q, ur, &c, up))
     }
 
     /// The `world_from_body` pose at `t_s`, the inverse of [`BSplineTrajectory::pose`].
@@ -213,70 +338,77 @@ impl BSplineTrajectory {
 
     /// The body's centre in the world frame at `t_s`, `c(t)`.
     pub fn position(&self, t_s: f64) -> Result<Vector3<f64>> {
-        let (i, u) = self.segment(t_s)?;
-        Ok(crate::r3::evaluate(&self.centres(i), u))
+        let (_, (j, u)) = self.segments(t_s)?;
+        Ok(crate::r3::evaluate(&self.segment_controls(0, j).1, u))
     }
 
     /// The body's velocity in the world frame at `t_s`, `dc/dt` (length units per second).
     pub fn velocity(&self, t_s: f64) -> Result<Vector3<f64>> {
-        let (i, u) = self.segment(t_s)?;
-        Ok(crate::r3::derivative(&self.centres(i), u) / self.dt())
+        let (_, (j, u)) = self.segments(t_s)?;
+        Ok(crate::r3::derivative(&self.segment_controls(0, j).1, u) / self.position_knots.dt())
     }
 
-    /// The `body_from_world` pose at `t_s` and `dpose_dcontrol[m]`, the 6 × 6 derivative of
-    /// its tangent `[ω, v]` with respect to the tangent of control `i + m`, where
-    /// `i..i+4 = control_indices(t_s)` (block-diagonal; see the module doc).
-    pub fn pose_with_jacobians(&self, t_s: f64) -> Result<(Pose, [Matrix6<f64>; 4])> {
-        let (i, u) = self.segment(t_s)?;
-        let controls: [Pose; 4] = std::array::from_fn(|m| self.controls[i + m]);
-        Ok(segment_pose_with_jacobians(&controls, u))
+    /// The `body_from_world` pose at `t_s` and the derivatives of its tangent `[ω, v]` with
+    /// respect to the controls of [`BSplineTrajectory::control_indices`] (see the module doc).
+    pub fn pose_with_jacobians(&self, t_s: f64) -> Result<(Pose, PoseJacobians)> {
+        let ((i, ur), (j, up)) = self.segments(t_s)?;
+        let (q, c) = self.segment_controls(i, j);
+        Ok(segment_pose_with_jacobians(&q, ur, &c, up))
     }
 }
 
-/// The `body_from_world` pose of one segment at normalised time `u ∈ [0, 1]` from its four
-/// controls `[i, i+1, i+2, i+3]` (what [`BSplineTrajectory::pose`] evaluates once it has found
-/// the segment; the solver's residuals call it with the four control blocks they touch).
-pub fn segment_pose(controls: &[Pose; 4], u: f64) -> Pose {
-    let rotations: [UnitQuaternion<f64>; 4] = std::array::from_fn(|m| controls[m].rotation);
-    let q = crate::so3::evaluate(&rotations, u);
-    let c = crate::r3::evaluate(&centres_of(controls), u);
+/// The intersection of two knot ranges (empty when `lo > hi`).
+fn intersect(a: &UniformKnots, b: &UniformKnots) -> (f64, f64) {
+    let ((a0, a1), (b0, b1)) = (a.time_range(), b.time_range());
+    (a0.max(b0), a1.min(b1))
+}
+
+/// The `body_from_world` pose of one rotation segment at normalised time `u_rot ∈ [0, 1]` and
+/// one position segment at `u_pos`, from their four controls each (what
+/// [`BSplineTrajectory::pose`] evaluates once it has found the segments; the solver's
+/// residuals call it with the control blocks they touch).
+pub fn segment_pose(
+    rotations: &[UnitQuaternion<f64>; 4],
+    u_rot: f64,
+    centres: &[Vector3<f64>; 4],
+    u_pos: f64,
+) -> Pose {
+    let q = crate::so3::evaluate(rotations, u_rot);
+    let c = crate::r3::evaluate(centres, u_pos);
     Pose::new(q, -(q * c))
 }
 
-/// [`segment_pose`] and `dpose_dcontrol[m]` (6 × 6, block-diagonal; see the module doc).
-pub fn segment_pose_with_jacobians(controls: &[Pose; 4], u: f64) -> (Pose, [Matrix6<f64>; 4]) {
-    let rotations: [UnitQuaternion<f64>; 4] = std::array::from_fn(|m| controls[m].rotation);
-    let (q, domega_dphi) = crate::so3::evaluate_with_jacobians(&rotations, u);
-    let c = crate::r3::evaluate(&centres_of(controls), u);
-    let b = basis::blending(u);
+/// [`segment_pose`] and its [`PoseJacobians`] (see the module doc).
+pub fn segment_pose_with_jacobians(
+    rotations: &[UnitQuaternion<f64>; 4],
+    u_rot: f64,
+    centres: &[Vector3<f64>; 4],
+    u_pos: f64,
+) -> (Pose, PoseJacobians) {
+    let (q, domega_drotation) = crate::so3::evaluate_with_jacobians(rotations, u_rot);
+    let c = crate::r3::evaluate(centres, u_pos);
+    let b = basis::blending(u_pos);
     let q_mat = q.to_rotation_matrix().into_inner();
-    let dpose_dcontrol = std::array::from_fn(|m| {
-        let mut block = Matrix6::zeros();
-        block
-            .fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&domega_dphi[m]);
-        let qk_t = rotations[m].to_rotation_matrix().into_inner().transpose();
-        block
-            .fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(q_mat * qk_t * b[m]));
-        block
-    });
-    (Pose::new(q, -(q * c)), dpose_dcontrol)
+    let dv_dcentre = std::array::from_fn(|m| -q_mat * b[m]);
+    (
+        Pose::new(q, -(q * c)),
+        PoseJacobians {
+            domega_drotation,
+            dv_dcentre,
+        },
+    )
 }
 
-/// The world-frame centres `c_k = −Q_kᵀ t_k` of four controls.
-fn centres_of(controls: &[Pose; 4]) -> [Vector3<f64>; 4] {
-    std::array::from_fn(|m| {
-        let c = &controls[m];
-        -(c.rotation.inverse() * c.translation)
-    })
+/// The world-frame centre `c = −Qᵀ t` of a `body_from_world` pose.
+fn centre_of(p: &Pose) -> Vector3<f64> {
+    -(p.rotation.inverse() * p.translation)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use ba_core::testing::{assert_jacobian_close, numeric_jacobian, rng};
-    use nalgebra::{Vector1, Vector6};
+    use nalgebra::{Matrix6x3, Vector1};
     use rand::Rng;
     use rand_distr::StandardNormal;
 
@@ -325,16 +457,36 @@ mod tests {
             .collect()
     }
 
+    /// A trajectory on common knots, or (every other call on average) with the centres on
+    /// knots of a different spacing and start that overlap the rotation knots.
     fn random_trajectory(r: &mut impl Rng) -> BSplineTrajectory {
         let n = r.random_range(4..10);
         let t0 = r.random_range(-10.0..10.0);
         let dt = r.random_range(0.05..2.0);
-        BSplineTrajectory::new(t0, dt, random_controls(r, n)).unwrap()
+        let common = BSplineTrajectory::new(t0, dt, random_controls(r, n)).unwrap();
+        if r.random_bool(0.5) {
+            return common;
+        }
+        let dt_p = dt * r.random_range(0.5..4.0);
+        let (lo, hi) = common.time_range();
+        let np = crate::knots::controls_needed(lo, hi, dt_p).unwrap() + r.random_range(0..3);
+        let t0_p = lo - r.random_range(0.0..1.0) * (np as f64 - 3.0) * dt_p * 0.2;
+        let position_knots = UniformKnots::new(t0_p, dt_p, np).unwrap();
+        let centres = (0..np).map(|_| uniform(r, 0.5)).collect();
+        BSplineTrajectory::split(
+            *common.rotation_knots(),
+            common.rotations().to_vec(),
+            position_knots,
+            centres,
+        )
+        .unwrap()
     }
 
-    /// A time in segment `i` at normalised time near `u` (rounding may move it by an ulp).
+    /// A time at normalised time `u` of rotation segment `i`, clamped into the valid range.
     fn time_at(traj: &BSplineTrajectory, i: usize, u: f64) -> f64 {
-        (traj.t0() + (i as f64 + u) * traj.dt()).min(traj.time_range().1)
+        let k = traj.rotation_knots();
+        let (lo, hi) = traj.time_range();
+        (k.t0() + (i as f64 + u) * k.dt()).clamp(lo, hi)
     }
 
     fn check_jacobians(traj: &BSplineTrajectory, t: f64, context: &str) {
@@ -343,21 +495,44 @@ mod tests {
             pose.boxminus(&traj.pose(t).unwrap()).amax() < 1e-12,
             "{context}"
         );
-        let range = traj.control_indices(t).unwrap();
-        for (m, k) in range.enumerate() {
-            let f = |delta: &Vector6<f64>| {
+        let (rotations, centres) = traj.control_indices(t).unwrap();
+        for (m, k) in rotations.enumerate() {
+            let f = |phi: &Vector3<f64>| {
                 let mut perturbed = traj.clone();
-                let moved = traj.controls()[k].boxplus(delta);
-                perturbed.set_control(k, moved).unwrap();
+                let moved = so3::exp(phi) * traj.rotations()[k];
+                perturbed.set_rotation(k, moved).unwrap();
                 perturbed.pose(t).unwrap().boxminus(&pose)
             };
-            let numeric = numeric_jacobian(f, &Vector6::zeros());
+            let numeric = numeric_jacobian(f, &Vector3::zeros());
+            let mut analytic = Matrix6x3::zeros();
+            analytic
+                .fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&jac.domega_drotation[m]);
             assert_jacobian_close(
-                &jac[m],
+                &analytic,
                 &numeric,
                 1e-6,
                 1e-9,
-                &format!("{context}, m = {m}"),
+                &format!("{context}, rotation m = {m}"),
+            );
+        }
+        for (m, k) in centres.enumerate() {
+            let f = |dc: &Vector3<f64>| {
+                let mut perturbed = traj.clone();
+                perturbed.set_centre(k, traj.centres()[k] + dc).unwrap();
+                perturbed.pose(t).unwrap().boxminus(&pose)
+            };
+            let numeric = numeric_jacobian(f, &Vector3::zeros());
+            let mut analytic = Matrix6x3::zeros();
+            analytic
+                .fixed_view_mut::<3, 3>(3, 0)
+                .copy_from(&jac.dv_dcentre[m]);
+            assert_jacobian_close(
+                &analytic,
+                &numeric,
+                1e-6,
+                1e-9,
+                &format!("{context}, centre m = {m}"),
             );
         }
     }
@@ -367,7 +542,7 @@ mod tests {
         let mut r = rng(71);
         for case in 0..1200 {
             let traj = random_trajectory(&mut r);
-            let i = r.random_range(0..traj.knots().n_segments());
+            let i = r.random_range(0..traj.rotation_knots().n_segments());
             let u = match case % 4 {
                 0 => 0.0,
                 1 => 1.0 - 1e-9,
@@ -375,21 +550,68 @@ mod tests {
                 _ => r.random::<f64>(),
             };
             let t = time_at(&traj, i, u);
-            let (_, u_actual) = traj.segment(t).unwrap();
-            check_jacobians(&traj, t, &format!("case {case}, t = {t}, u = {u_actual}"));
+            let ((_, ur), (_, up)) = traj.segments(t).unwrap();
+            check_jacobians(
+                &traj,
+                t,
+                &format!("case {case}, t = {t}, u = {ur} (rotation), {up} (position)"),
+            );
         }
     }
 
     #[test]
-    fn jacobians_are_block_diagonal() {
-        let mut r = rng(72);
-        for _ in 0..100 {
+    fn pose_jacobians_at_position_segment_ends() {
+        // u → 0 and u → 1 of the position segments, where the two knot sets disagree.
+        let mut r = rng(78);
+        let mut checked = 0;
+        while checked < 300 {
             let traj = random_trajectory(&mut r);
+            if traj.has_common_knots() {
+                continue;
+            }
+            let k = traj.position_knots();
+            let j = r.random_range(0..k.n_segments());
+            let u = [0.0, 1e-9, 1.0 - 1e-9, 1.0][checked % 4];
+            let t = k.t0() + (j as f64 + u) * k.dt();
             let (lo, hi) = traj.time_range();
-            let (_, jac) = traj.pose_with_jacobians(r.random_range(lo..=hi)).unwrap();
-            for block in jac {
-                assert_eq!(block.fixed_view::<3, 3>(0, 3).amax(), 0.0);
-                assert_eq!(block.fixed_view::<3, 3>(3, 0).amax(), 0.0);
+            if !(lo..=hi).contains(&t) {
+                continue;
+            }
+            check_jacobians(&traj, t, &format!("position segment {j}, u = {u}"));
+            checked += 1;
+        }
+    }
+
+    #[test]
+    fn split_and_common_knots_agree() {
+        // The same curve given as control poses and as rotations + centres on the same knots.
+        let mut r = rng(79);
+        for _ in 0..100 {
+            let controls = random_controls(&mut r, 6);
+            let common = BSplineTrajectory::new(0.5, 0.3, controls.clone()).unwrap();
+            let split = BSplineTrajectory::split(
+                *common.rotation_knots(),
+                controls.iter().map(|c| c.rotation).collect(),
+                *common.rotation_knots(),
+                controls
+                    .iter()
+                    .map(|c| -(c.rotation.inverse() * c.translation))
+                    .collect(),
+            )
+            .unwrap();
+            assert!(split.has_common_knots());
+            let t = r.random_range(0.5..1.4);
+            assert!(
+                split
+                    .pose(t)
+                    .unwrap()
+                    .boxminus(&common.pose(t).unwrap())
+                    .amax()
+                    < 1e-12
+            );
+            let back = split.controls().unwrap();
+            for (a, b) in back.iter().zip(&controls) {
+                assert!(a.boxminus(b).amax() < 1e-12);
             }
         }
     }
@@ -447,8 +669,12 @@ mod tests {
             let traj = random_trajectory(&mut r);
             let (lo, hi) = traj.time_range();
             // Inside one segment, away from the joints where FD would straddle two.
-            let i = r.random_range(0..traj.knots().n_segments());
-            let t = time_at(&traj, i, r.random_range(0.01..0.99));
+            let k = traj.position_knots();
+            let i = r.random_range(0..k.n_segments());
+            let t = k.t0() + (i as f64 + r.random_range(0.01..0.99)) * k.dt();
+            if !(t - 1e-3 >= lo && t + 1e-3 <= hi) {
+                continue;
+            }
             // Differentiate in `x = t − t_sample` so the step is 1e-6 s whatever `t` is.
             let f = |x: &Vector1<f64>| traj.position(t + x[0]).unwrap();
             let numeric = numeric_jacobian(f, &Vector1::zeros());
@@ -463,13 +689,18 @@ mod tests {
         for _ in 0..200 {
             let mut traj = random_trajectory(&mut r);
             // Knot times are exact for t0 = 0 and a power-of-two spacing.
-            traj.knots = UniformKnots::new(0.0, 0.25, traj.controls.len()).unwrap();
-            for j in 1..traj.knots().n_segments() {
+            traj.rotation_knots = UniformKnots::new(0.0, 0.25, traj.rotations.len()).unwrap();
+            traj.position_knots = UniformKnots::new(0.0, 0.25, traj.centres.len()).unwrap();
+            let segments = traj
+                .rotation_knots
+                .n_segments()
+                .min(traj.position_knots.n_segments());
+            for j in 1..segments {
                 let t = j as f64 * 0.25;
                 let before = traj.pose(t - 1e-9).unwrap();
                 let after = traj.pose(t + 1e-9).unwrap();
-                assert_eq!(traj.segment(t - 1e-9).unwrap().0, j - 1);
-                assert_eq!(traj.segment(t + 1e-9).unwrap().0, j);
+                assert_eq!(traj.segments(t - 1e-9).unwrap().0.0, j - 1);
+                assert_eq!(traj.segments(t + 1e-9).unwrap().0.0, j);
                 assert!(after.boxminus(&before).amax() < 1e-7, "knot {j}");
             }
         }
@@ -500,12 +731,30 @@ mod tests {
         assert!(traj.pose(0.99).is_err());
         assert!(traj.pose_with_jacobians(2.51).is_err());
         assert!(traj.pose(f64::NAN).is_err());
-        assert_eq!(traj.control_indices(2.5).unwrap(), 2..6);
-        assert!(traj.set_control(6, Pose::identity()).is_err());
-        let mut nan = Pose::identity();
-        nan.translation.y = f64::INFINITY;
-        assert!(traj.set_control(0, nan).is_err());
-        traj.set_control(0, Pose::identity()).unwrap();
-        assert_eq!(traj.controls()[0], Pose::identity());
+        assert_eq!(traj.control_indices(2.5).unwrap(), (2..6, 2..6));
+        assert!(traj.set_rotation(6, UnitQuaternion::identity()).is_err());
+        assert!(traj.set_centre(6, Vector3::zeros()).is_err());
+        assert!(
+            traj.set_centre(0, Vector3::new(0.0, f64::INFINITY, 0.0))
+                .is_err()
+        );
+        traj.set_rotation(0, UnitQuaternion::identity()).unwrap();
+        traj.set_centre(0, Vector3::zeros()).unwrap();
+        assert_eq!(traj.controls().unwrap()[0], Pose::identity());
+
+        // Split knots: counts must match, ranges must overlap.
+        let rk = UniformKnots::new(0.0, 0.5, 6).unwrap();
+        let qs = vec![UnitQuaternion::identity(); 6];
+        let far = UniformKnots::new(10.0, 1.0, 4).unwrap();
+        let err = BSplineTrajectory::split(rk, qs.clone(), far, vec![Vector3::zeros(); 4])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no common time"), "{err}");
+        assert!(BSplineTrajectory::split(rk, qs.clone(), far, vec![Vector3::zeros(); 5]).is_err());
+        let pk = UniformKnots::new(1.0, 1.0, 4).unwrap();
+        let split = BSplineTrajectory::split(rk, qs, pk, vec![Vector3::zeros(); 4]).unwrap();
+        assert_eq!(split.time_range(), (1.0, 1.5));
+        assert!(split.controls().is_none());
+        assert!(split.pose(0.9).is_err());
     }
 }

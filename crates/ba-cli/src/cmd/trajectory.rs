@@ -23,7 +23,8 @@ use ba_core::solver::{
 };
 use ba_spline::adjust::{
     Adjusted, BuildOptions, Intrinsics, Model, MotionPrior, MovingCamera, PoseErrors,
-    SpacingChoice, SpacingOptions, Trajectory, adjust, build, choose_knot_spacing, pose_errors,
+    SpacingChoice, SpacingOptions, Trajectory, adjust, build, choose_knot_spacing,
+    choose_position_knot_spacing, pose_errors,
 };
 use serde_json::{Value, json};
 
@@ -61,6 +62,30 @@ fn parse_spacing(s: &str) -> Result<KnotSpacing, String> {
     }
 }
 
+/// `--position-knot-spacing`: seconds, `auto` or `same`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PositionSpacing {
+    /// Chosen by held-out frames, at multiples of the rotation spacing.
+    Auto,
+    /// The rotation spacing.
+    Same,
+    /// Fixed, seconds.
+    Seconds(f64),
+}
+
+fn parse_position_spacing(s: &str) -> Result<PositionSpacing, String> {
+    match s {
+        "auto" => Ok(PositionSpacing::Auto),
+        "same" => Ok(PositionSpacing::Same),
+        _ => match s.parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 => Ok(PositionSpacing::Seconds(x)),
+            _ => Err(format!(
+                "`{s}` is not `auto`, `same` or a number of seconds > 0"
+            )),
+        },
+    }
+}
+
 fn parse_motion_prior(s: &str) -> Result<MotionPrior, String> {
     MotionPrior::parse(s).map_err(|e| e.to_string())
 }
@@ -78,9 +103,16 @@ pub struct TrajectoryArgs {
     /// Pose model of a moving camera (default `bspline` for observations and libmv tracks).
     #[arg(long, value_enum)]
     pub trajectory: Option<ModelArg>,
-    /// B-spline knot spacing in seconds, or `auto` (chosen by held-out frames).
+    /// B-spline knot spacing in seconds, or `auto` (chosen by held-out frames). It is the
+    /// spacing of the control rotations, and of the control centres unless
+    /// `--position-knot-spacing` says otherwise.
     #[arg(long, default_value = "auto", value_parser = parse_spacing)]
     pub knot_spacing: KnotSpacing,
+    /// B-spline knot spacing of the positions (camera centres): seconds, `auto` (chosen by
+    /// held-out frames at multiples of the rotation spacing, after it) or `same` (the rotation
+    /// spacing). Default: `auto` with `--knot-spacing auto`, `same` otherwise.
+    #[arg(long, value_parser = parse_position_spacing, value_name = "SECONDS|auto|same")]
+    pub position_knot_spacing: Option<PositionSpacing>,
     /// B-spline only: a Gaussian prior on the trajectory's acceleration at the interior
     /// controls, `SIGMA_ACC[,SIGMA_ANGACC]` in m/s² (the data's length unit) and rad/s² (one
     /// value sets both). Off by default; it adds information that is not in the images.
@@ -125,21 +157,62 @@ pub fn wants(args: &Args) -> bool {
     args.trajectory.trajectory.is_some() || input::kind(&args.problem) != InputKind::Other
 }
 
-fn model_of(arg: ModelArg, spacing_s: f64) -> Model {
+fn model_of(arg: ModelArg, (spacing_s, position_spacing_s): (f64, f64)) -> Model {
     match arg {
         ModelArg::PerFrame => Model::PerFrame,
         ModelArg::NaturalSpline => Model::NaturalSpline,
         ModelArg::Bspline => Model::BSpline {
             knot_spacing_s: spacing_s,
+            position_knot_spacing_s: position_spacing_s,
         },
     }
 }
 
 fn label(model: &Model) -> String {
     match model {
-        Model::BSpline { knot_spacing_s } => format!("bspline ({knot_spacing_s:.4} s)"),
+        Model::BSpline {
+            knot_spacing_s,
+            position_knot_spacing_s,
+        } if knot_spacing_s != position_knot_spacing_s => {
+            format!("bspline ({knot_spacing_s:.4} s, positions {position_knot_spacing_s:.4} s)")
+        }
+        Model::BSpline { knot_spacing_s, .. } => format!("bspline ({knot_spacing_s:.4} s)"),
         m => m.name().to_string(),
     }
+}
+
+/// The spacing fields of a B-spline model for the JSON outputs.
+fn insert_spacings(m: &mut serde_json::Map<String, Value>, model: &Model) {
+    if let Model::BSpline {
+        knot_spacing_s,
+        position_knot_spacing_s,
+    } = model
+    {
+        m.insert("knot_spacing_s".into(), json!(knot_spacing_s));
+        m.insert(
+            "position_knot_spacing_s".into(),
+            json!(position_knot_spacing_s),
+        );
+    }
+}
+
+fn curve_value(choice: &SpacingChoice) -> Value {
+    Value::Array(
+        choice
+            .trials
+            .iter()
+            .map(|t| {
+                json!({
+                    "knot_spacing_s": t.knot_spacing_s,
+                    "controls": t.controls,
+                    "pose_parameters": t.pose_parameters,
+                    "train_rms_px": finite(t.train_rms_px),
+                    "heldout_rms_px": finite(t.heldout_rms_px),
+                    "refused": t.refused,
+                })
+            })
+            .collect(),
+    )
 }
 
 /// Input errors exit with 2, everything else the engine reports with 1.
@@ -203,9 +276,9 @@ fn solve_options(args: &Args) -> SolveOptions {
     }
 }
 
-fn print_curve(choice: &SpacingChoice, frames: usize) {
+fn print_curve(choice: &SpacingChoice, frames: usize, what: &str) {
     eprintln!(
-        "knot spacing by held-out frames ({} folds holding out {} of {} frames in turn; chosen: \
+        "{what} by held-out frames ({} folds holding out {} of {} frames in turn; chosen: \
          the largest spacing within {:.0}% of the best held-out RMS):",
         choice.folds,
         choice.heldout_frames.len(),
@@ -298,9 +371,7 @@ fn summary_value(data: &MovingCamera, a: &Adjusted, loss: Loss, model: &Model) -
     let mut v = summary.to_value();
     if let Value::Object(m) = &mut v {
         m.insert("model".into(), json!(model.name()));
-        if let Model::BSpline { knot_spacing_s } = model {
-            m.insert("knot_spacing_s".into(), json!(knot_spacing_s));
-        }
+        insert_spacings(m, model);
         if let Some(p) = a.problem.motion_prior {
             m.insert(
                 "motion_prior".into(),
@@ -382,9 +453,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         bail!("--motion-prior applies to --trajectory bspline only");
     }
 
-    // The knot spacing, when a B-spline is solved.
+    // The knot spacings (rotations, then positions), when a B-spline is solved.
     let needs_spline = chosen == ModelArg::Bspline || t.compare;
     let mut curve: Option<SpacingChoice> = None;
+    let mut position_curve: Option<SpacingChoice> = None;
     let spacing_s = match (needs_spline, t.knot_spacing) {
         (false, _) => f64::NAN,
         (true, KnotSpacing::Seconds(s)) => s,
@@ -392,16 +464,34 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             data.times("B-spline").map_err(classify)?;
             let spacing = SpacingOptions::for_data(data).map_err(classify)?;
             let choice = choose_knot_spacing(data, &base, &options, &spacing).map_err(classify)?;
-            print_curve(&choice, data.frames.len());
+            print_curve(&choice, data.frames.len(), "knot spacing");
             let s = choice.knot_spacing_s();
             curve = Some(choice);
             s
         }
     };
+    let position = t.position_knot_spacing.unwrap_or(match t.knot_spacing {
+        KnotSpacing::Auto => PositionSpacing::Auto,
+        KnotSpacing::Seconds(_) => PositionSpacing::Same,
+    });
+    let position_spacing_s = match (needs_spline, position) {
+        (false, _) | (true, PositionSpacing::Same) => spacing_s,
+        (true, PositionSpacing::Seconds(s)) => s,
+        (true, PositionSpacing::Auto) => {
+            let spacing = SpacingOptions::for_positions(data, spacing_s).map_err(classify)?;
+            let choice = choose_position_knot_spacing(data, &base, &options, &spacing, spacing_s)
+                .map_err(classify)?;
+            print_curve(&choice, data.frames.len(), "position knot spacing");
+            let s = choice.knot_spacing_s();
+            position_curve = Some(choice);
+            s
+        }
+    };
+    let spacings = (spacing_s, position_spacing_s);
 
     if args.check_jacobian {
         let mut o = base.clone();
-        o.model = model_of(chosen, spacing_s);
+        o.model = model_of(chosen, spacings);
         let built = build(data, &o).map_err(classify)?;
         let c = solver::check::jacobian(&built.problem)?;
         eprintln!(
@@ -441,7 +531,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut rows: Vec<Row> = Vec::new();
     for m in models {
         let mut o = base.clone();
-        o.model = model_of(m, spacing_s);
+        o.model = model_of(m, spacings);
         let main = m == chosen;
         if !args.quiet && main {
             eprintln!("adjusting with the {} model", label(&o.model));
@@ -525,25 +615,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut summary = summary_value(data, adjusted, loss, &main_model);
     if let Value::Object(m) = &mut summary {
         if let Some(choice) = &curve {
-            m.insert(
-                "knot_spacing_curve".into(),
-                Value::Array(
-                    choice
-                        .trials
-                        .iter()
-                        .map(|t| {
-                            json!({
-                                "knot_spacing_s": t.knot_spacing_s,
-                                "controls": t.controls,
-                                "pose_parameters": t.pose_parameters,
-                                "train_rms_px": finite(t.train_rms_px),
-                                "heldout_rms_px": finite(t.heldout_rms_px),
-                                "refused": t.refused,
-                            })
-                        })
-                        .collect(),
-                ),
-            );
+            m.insert("knot_spacing_curve".into(), curve_value(choice));
+        }
+        if let Some(choice) = &position_curve {
+            m.insert("position_knot_spacing_curve".into(), curve_value(choice));
         }
         if let Some((own, _)) = &main_errors {
             m.insert("pose_errors".into(), errors_value(own));
@@ -598,10 +673,8 @@ fn finite(x: f64) -> Value {
 
 fn row_value(data: &MovingCamera, r: &Row) -> Value {
     let mut v = json!({"model": r.model.name()});
-    if let (Value::Object(m), Model::BSpline { knot_spacing_s }) = (&mut v, &r.model) {
-        m.insert("knot_spacing_s".into(), json!(knot_spacing_s));
-    }
     if let Value::Object(m) = &mut v {
+        insert_spacings(m, &r.model);
         match &r.result {
             Ok(a) => {
                 m.insert("final_rms_px".into(), json!(a.reprojection.rms_px));

@@ -5,6 +5,8 @@
 //! Pose:       x = [qw, qx, qy, qz, tx, ty, tz, e_0 .. e_k]      (tangent dim = ambient dim − 1)
 //!             δ = [ω, v, d_0 .. d_k]
 //!             (q, t, e) ⊞ δ = (Exp(ω)·q, Exp(ω)·t + v, e + d)
+//! Rotation:   x = [qw, qx, qy, qz]                              (tangent dim = 3)
+//!             δ = ω,   q ⊞ δ = Exp(ω)·q
 //! ```
 //! The pose part is the left perturbation of the whole pose that `conventions.rs` defines, so
 //! for `X_b = R X_a + t` the derivative at `δ = 0` is `dX_b/dδ = [−[X_b]×, I₃]`. Trailing
@@ -22,6 +24,9 @@ pub enum Manifold {
     /// A pose `[qw, qx, qy, qz, tx, ty, tz]` (unit quaternion, scalar first) followed by any
     /// number of Euclidean coordinates; tangent `[ω, v, …]`, left perturbation.
     Pose,
+    /// A rotation `[qw, qx, qy, qz]` (unit quaternion, scalar first); tangent `ω`, left
+    /// perturbation (the rotation part of [`Manifold::Pose`]).
+    Rotation,
 }
 
 impl Manifold {
@@ -30,6 +35,7 @@ impl Manifold {
         match self {
             Manifold::Euclidean => 1,
             Manifold::Pose => 7,
+            Manifold::Rotation => 4,
         }
     }
 
@@ -38,6 +44,7 @@ impl Manifold {
         match self {
             Manifold::Euclidean => ambient,
             Manifold::Pose => ambient - 1,
+            Manifold::Rotation => 3,
         }
     }
 
@@ -66,6 +73,14 @@ impl Manifold {
                     *o = a + d;
                 }
             }
+            Manifold::Rotation => {
+                let q = UnitQuaternion::new_normalize(Quaternion::new(x[0], x[1], x[2], x[3]));
+                let q_new = exp_so3(&Vector3::new(delta[0], delta[1], delta[2])) * q;
+                out[0] = q_new.w;
+                out[1] = q_new.i;
+                out[2] = q_new.j;
+                out[3] = q_new.k;
+            }
         }
     }
 
@@ -81,7 +96,10 @@ impl Manifold {
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             return Err(format!("value {i} is not finite"));
         }
-        if self == Manifold::Pose {
+        if self == Manifold::Rotation && values.len() != 4 {
+            return Err(format!("a rotation has 4 values, got {}", values.len()));
+        }
+        if matches!(self, Manifold::Pose | Manifold::Rotation) {
             let n2: f64 = values[..4].iter().map(|v| v * v).sum();
             if (n2.sqrt() - 1.0).abs() > 1e-6 {
                 return Err(format!("quaternion norm is {}, not 1", n2.sqrt()));
@@ -116,6 +134,26 @@ mod tests {
         assert!((out[6] - expect_t.z).abs() < 1e-14);
         assert_eq!(out[7], 504.0);
         assert_eq!(Manifold::Pose.tangent_dim(8), 7);
+    }
+
+    #[test]
+    fn rotation_plus_is_left_perturbation() {
+        let q = UnitQuaternion::from_euler_angles(-0.7, 0.4, 2.1);
+        let d = [0.02, 0.01, -0.05];
+        let mut out = [0.0; 4];
+        Manifold::Rotation.plus(&[q.w, q.i, q.j, q.k], &d, &mut out);
+        let want = UnitQuaternion::from_scaled_axis(Vector3::new(0.02, 0.01, -0.05)) * q;
+        for (o, w) in out.iter().zip([want.w, want.i, want.j, want.k]) {
+            assert!((o - w).abs() < 1e-15);
+        }
+        assert_eq!(Manifold::Rotation.tangent_dim(4), 3);
+        assert!(Manifold::Rotation.validate(&[1.0, 0.0, 0.0, 0.0]).is_ok());
+        assert!(
+            Manifold::Rotation
+                .validate(&[1.0, 0.0, 0.0, 0.0, 0.0])
+                .is_err()
+        );
+        assert!(Manifold::Rotation.validate(&[0.5, 0.0, 0.0, 0.0]).is_err());
     }
 
     #[test]

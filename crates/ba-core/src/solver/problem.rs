@@ -291,6 +291,7 @@ impl Problem {
         let ambient_of = |c: usize| match b.manifold {
             Manifold::Euclidean => Some(c),
             Manifold::Pose => (c >= 6).then_some(c + 1),
+            Manifold::Rotation => None,
         };
         if let (Some(first), true) = (ambient_of(coords[0]), coords.len() > 1) {
             for &c in &coords[1..] {

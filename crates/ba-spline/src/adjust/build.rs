@@ -12,7 +12,7 @@ use super::exclusions::{
     Exclusions, MIN_FRAMES_PER_POINT, MIN_POINTS_PER_FRAME, structural_exclusions,
 };
 use super::norm::QuaternionNorm;
-use super::prior::{AccelerationPrior, MotionPrior};
+use super::prior::{AngularAccelerationPrior, LinearAccelerationPrior, MotionPrior};
 use super::residuals::{BSplineReprojection, NaturalSplineReprojection, PerFrameReprojection};
 use crate::knots::UniformKnots;
 use crate::natural::NaturalSplineLayout;
@@ -38,16 +38,28 @@ pub const EQUAL_SPACING_TOLERANCE: f64 = 1e-6;
 pub enum Model {
     /// One free `cam_from_world` pose per frame (classic bundle adjustment).
     PerFrame,
-    /// A uniform cubic B-spline with this knot spacing in seconds ([`BSplineTrajectory`](crate::trajectory::BSplineTrajectory)).
+    /// A uniform cubic B-spline ([`BSplineTrajectory`](crate::trajectory::BSplineTrajectory)):
+    /// control rotations every `knot_spacing_s`, control centres every
+    /// `position_knot_spacing_s` seconds ([`Model::bspline`] makes them equal).
     BSpline {
-        /// Knot spacing `Δt`, seconds.
+        /// Knot spacing `Δt` of the rotations, seconds.
         knot_spacing_s: f64,
+        /// Knot spacing of the centres (positions), seconds.
+        position_knot_spacing_s: f64,
     },
     /// The seed's natural cubic splines through the frames ([`NaturalSplineTrajectory`]).
     NaturalSpline,
 }
 
 impl Model {
+    /// The B-spline with rotations and centres on the same knots, `knot_spacing_s` apart.
+    pub fn bspline(knot_spacing_s: f64) -> Self {
+        Model::BSpline {
+            knot_spacing_s,
+            position_knot_spacing_s: knot_spacing_s,
+        }
+    }
+
     /// The model's name as the command line writes it.
     pub fn name(&self) -> &'static str {
         match self {
@@ -109,12 +121,16 @@ impl BuildOptions {
 pub enum PoseBlocks {
     /// One block per frame, `None` for an excluded frame.
     PerFrame(Vec<Option<BlockId>>),
-    /// The control poses of a B-spline with these knots.
+    /// The control rotations and control centres of a B-spline with these knots.
     BSpline {
-        /// Start time, spacing, number of controls.
-        knots: UniformKnots,
-        /// One block per control.
-        controls: Vec<BlockId>,
+        /// Knots of the rotations (start time, spacing, number of controls).
+        rotation_knots: UniformKnots,
+        /// One rotation block (`[qw, qx, qy, qz]`) per rotation knot.
+        rotations: Vec<BlockId>,
+        /// Knots of the centres.
+        position_knots: UniformKnots,
+        /// One centre block (world frame) per position knot.
+        centres: Vec<BlockId>,
     },
     /// The natural-spline coefficients in chunks of coefficient positions.
     NaturalSpline {
@@ -304,13 +320,16 @@ pub fn build(data: &MovingCamera, options: &BuildOptions) -> Result<TrajectoryPr
             let gauge = fix_pose_gauge(&mut problem, &kept, "frame")?;
             (PoseBlocks::PerFrame(blocks), gauge)
         }
-        Model::BSpline { knot_spacing_s } => build_bspline(
+        Model::BSpline {
+            knot_spacing_s,
+            position_knot_spacing_s,
+        } => build_bspline(
             data,
             &mut problem,
             &used_observations,
             &points,
             intrinsics,
-            knot_spacing_s,
+            (knot_spacing_s, position_knot_spacing_s),
             &residual_options,
         )?,
         Model::NaturalSpline => build_natural(
@@ -322,11 +341,25 @@ pub fn build(data: &MovingCamera, options: &BuildOptions) -> Result<TrajectoryPr
             &residual_options,
         )?,
     };
-    // The optional acceleration prior (B-spline): one 6-row residual per interior control. It
-    // only adds information, so the gauge and the rank check are unchanged.
+    // The optional acceleration prior (B-spline): one 3-row residual per interior control
+    // rotation and one per interior control centre. It only adds information, so the gauge
+    // and the rank check are unchanged.
     let motion_prior = match (&poses, options.motion_prior) {
-        (PoseBlocks::BSpline { knots, controls }, Some(prior)) => {
-            add_motion_prior(&mut problem, controls, knots.dt(), prior)?;
+        (
+            PoseBlocks::BSpline {
+                rotation_knots,
+                rotations,
+                position_knots,
+                centres,
+            },
+            Some(prior),
+        ) => {
+            add_motion_prior(
+                &mut problem,
+                (rotations, rotation_knots.dt()),
+                (centres, position_knots.dt()),
+                prior,
+            )?;
             Some(prior)
         }
         _ => None,
@@ -366,25 +399,31 @@ fn fix_pose_gauge(problem: &mut Problem, kept: &[(BlockId, Pose)], what: &str) -
     Ok(gauge)
 }
 
-/// Adds one [`AccelerationPrior`] on every three consecutive controls.
+/// Adds one [`AngularAccelerationPrior`] on every three consecutive control rotations and one
+/// [`LinearAccelerationPrior`] on every three consecutive control centres.
 fn add_motion_prior(
     problem: &mut Problem,
-    controls: &[BlockId],
-    knot_spacing_s: f64,
+    (rotations, rotation_spacing_s): (&[BlockId], f64),
+    (centres, position_spacing_s): (&[BlockId], f64),
     prior: MotionPrior,
 ) -> Result<()> {
-    for w in controls.windows(3) {
-        problem.add_residual(
-            AccelerationPrior {
-                knot_spacing_s,
-                prior,
-            },
-            w,
-            ResidualOptions {
-                sigma: 1.0,
-                loss: Loss::TRIVIAL,
-            },
-        )?;
+    let unit = ResidualOptions {
+        sigma: 1.0,
+        loss: Loss::TRIVIAL,
+    };
+    for w in rotations.windows(3) {
+        let r = AngularAccelerationPrior {
+            knot_spacing_s: rotation_spacing_s,
+            sigma: prior.sigma_angacc,
+        };
+        problem.add_residual(r, w, unit)?;
+    }
+    for w in centres.windows(3) {
+        let r = LinearAccelerationPrior {
+            knot_spacing_s: position_spacing_s,
+            sigma: prior.sigma_acc,
+        };
+        problem.add_residual(r, w, unit)?;
     }
     Ok(())
 }
@@ -397,7 +436,7 @@ fn build_bspline(
     used: &[usize],
     points: &[Option<BlockId>],
     intrinsics: BlockId,
-    knot_spacing_s: f64,
+    (rotation_spacing_s, position_spacing_s): (f64, f64),
     residual_options: &SigmaOptions<'_>,
 ) -> Result<(PoseBlocks, String)> {
     let times = data.times("B-spline")?;
@@ -407,32 +446,53 @@ fn build_bspline(
     }
     let n_observed = observed.iter().filter(|&&x| x).count();
     let (t_first, t_last) = (times[0], times[times.len() - 1]);
-    let n = crate::knots::controls_needed(t_first, t_last, knot_spacing_s)?;
-    if n > n_observed {
-        let min_spacing = if n_observed > 3 {
-            format!(
-                "a spacing of at least {:.4} s",
-                (t_last - t_first) / (n_observed - 3) as f64
-            )
-        } else {
-            "at least 4 observed frames".to_string()
-        };
-        return Err(Error::Invalid(format!(
-            "a B-spline with knot spacing {knot_spacing_s} s over [{t_first}, {t_last}] s has {n} \
-             control poses, but only {n_observed} frames observe points: fewer frames than \
-             control points leave the trajectory undetermined (need {min_spacing})"
-        )));
+    for (what, spacing) in [
+        ("control rotations", rotation_spacing_s),
+        ("control centres", position_spacing_s),
+    ] {
+        let n = crate::knots::controls_needed(t_first, t_last, spacing)?;
+        if n > n_observed {
+            let min_spacing = if n_observed > 3 {
+                format!(
+                    "a spacing of at least {:.4} s",
+                    (t_last - t_first) / (n_observed - 3) as f64
+                )
+            } else {
+                "at least 4 observed frames".to_string()
+            };
+            return Err(Error::Invalid(format!(
+                "a B-spline with knot spacing {spacing} s over [{t_first}, {t_last}] s has {n} \
+                 {what}, but only {n_observed} frames observe points: fewer frames than \
+                 control points leave the trajectory undetermined (need {min_spacing})"
+            )));
+        }
     }
     let start: Vec<Pose> = data.frames.iter().map(|f| f.cam_from_world).collect();
-    let knots = UniformKnots::centred(t_first, t_last, knot_spacing_s)?;
-    let (fitted, _) = crate::fit::fit_on_knots(&times, &start, &knots, START_PRIOR_WEIGHT)?;
-    let mut controls = Vec::with_capacity(n);
-    for (k, c) in fitted.controls().iter().enumerate() {
-        controls.push(problem.add_block(
-            format!("control pose {k}"),
+    let rotation_knots = UniformKnots::centred(t_first, t_last, rotation_spacing_s)?;
+    let position_knots = UniformKnots::centred(t_first, t_last, position_spacing_s)?;
+    let (fitted, _) = crate::fit::fit_on_split_knots(
+        &times,
+        &start,
+        &rotation_knots,
+        &position_knots,
+        START_PRIOR_WEIGHT,
+    )?;
+    let mut rotations = Vec::with_capacity(rotation_knots.n_controls());
+    for (k, q) in fitted.rotations().iter().enumerate() {
+        rotations.push(problem.add_block(
+            format!("control rotation {k}"),
             BlockKind::ControlPose,
-            Manifold::Pose,
-            &pose_values(c),
+            Manifold::Rotation,
+            &[q.w, q.i, q.j, q.k],
+        )?);
+    }
+    let mut centres = Vec::with_capacity(position_knots.n_controls());
+    for (k, c) in fitted.centres().iter().enumerate() {
+        centres.push(problem.add_block(
+            format!("control centre {k}"),
+            BlockKind::ControlPose,
+            Manifold::Euclidean,
+            c.as_slice(),
         )?);
     }
     for &k in used {
@@ -440,38 +500,59 @@ fn build_bspline(
         let Some(point) = points[o.point] else {
             continue;
         };
-        let (i, u) = knots.segment(times[o.frame])?;
+        let (i, u_rot) = rotation_knots.segment(times[o.frame])?;
+        let (j, u_pos) = position_knots.segment(times[o.frame])?;
+        let mut blocks = [intrinsics; 10];
+        blocks[..4].copy_from_slice(&rotations[i..i + 4]);
+        blocks[4..8].copy_from_slice(&centres[j..j + 4]);
+        blocks[8] = point;
         problem.add_residual(
             BSplineReprojection {
                 camera: data.camera,
                 uv_px: o.uv_px,
-                u,
+                u_rot,
+                u_pos,
             },
-            &[
-                controls[i],
-                controls[i + 1],
-                controls[i + 2],
-                controls[i + 3],
-                point,
-                intrinsics,
-            ],
+            &blocks,
             residual_options(o.sigma_px),
         )?;
     }
-    // Control 1 carries the largest weight at the first frame (at least 23/48 with centred
-    // knots), control 0 at most 1/6: fixing the better determined one puts the world where the
-    // start has it and keeps the solve from rotating everything towards an extrapolated
-    // control. The scale coordinate is taken among the interior controls for the same reason.
-    let kept: Vec<(BlockId, Pose)> = controls
-        .iter()
-        .zip(fitted.controls())
-        .map(|(b, c)| (*b, *c))
-        .collect();
-    let interior_end = kept.len() - 1;
-    let mut candidates = vec![kept[1]];
-    candidates.extend_from_slice(&kept[2..interior_end]);
-    let gauge = fix_pose_gauge(problem, &candidates, "control")?;
-    Ok((PoseBlocks::BSpline { knots, controls }, gauge))
+    // Gauge. Control 1 carries the largest weight at the first frame (at least 23/48 with
+    // centred knots), control 0 at most 1/6: fixing rotation 1 and centre 1 puts the world
+    // where the start has it and keeps the solve from rotating everything towards an
+    // extrapolated control. Scaling the world about c_1 moves centre k by c_k − c_1; the
+    // scale is fixed by the interior centre coordinate that moves most.
+    problem.set_fixed(rotations[1], true)?;
+    problem.set_fixed(centres[1], true)?;
+    let c1 = fitted.centres()[1];
+    let mut gauge = format!(
+        "`{}` and `{}` fixed (the world frame)",
+        problem.name(rotations[1])?,
+        problem.name(centres[1])?
+    );
+    let interior = 2..centres.len() - 1;
+    let scale = interior
+        .flat_map(|k| (0..3).map(move |axis| (k, axis)))
+        .map(|(k, axis)| (k, axis, (fitted.centres()[k] - c1)[axis].abs()))
+        .max_by(|a, b| a.2.total_cmp(&b.2));
+    if let Some((k, axis, size)) = scale.filter(|s| s.2 > 0.0) {
+        problem.fix_coordinates(centres[k], &[axis])?;
+        gauge.push_str(&format!(
+            "; scale fixed by the {} coordinate of `{}` (the control centre farthest along the \
+             scale direction, {size:.3} from centre 1)",
+            AXES[axis],
+            problem.name(centres[k])?
+        ));
+    }
+    Ok((
+        PoseBlocks::BSpline {
+            rotation_knots,
+            rotations,
+            position_knots,
+            centres,
+        },
+        gauge,
+    ))
 }
 
 /// Chunk boundaries of `m` coefficient positions in at most [`MAX_NATURAL_CHUNKS`] chunks.

@@ -50,8 +50,9 @@
 //! # Motion prior
 //!
 //! Optionally ([`BuildOptions::motion_prior`], off by default), the B-spline gets one
-//! [`prior::AccelerationPrior`] block `[c_k−1, c_k, c_k+1]` per interior control: a Gaussian on
-//! the linear (m/s²) and angular (rad/s²) acceleration. It adds information that is not in the
+//! [`prior::AngularAccelerationPrior`] on `[Q_k−1, Q_k, Q_k+1]` per interior control rotation
+//! and one [`prior::LinearAccelerationPrior`] on `[c_k−1, c_k, c_k+1]` per interior control
+//! centre: Gaussians on the angular (rad/s²) and linear (m/s²) acceleration. It adds information that is not in the
 //! images and leaves the gauge unchanged ([`prior`]).
 
 pub mod align;
@@ -72,7 +73,9 @@ pub use align::{PoseErrors, Similarity, pose_errors};
 pub use build::{BuildOptions, Intrinsics, Model, PoseBlocks, TrajectoryProblem, build};
 pub use data::{FrameData, MovingCamera, Observation, PointData};
 pub use exclusions::{Exclusions, FrameExclusion};
-pub use prior::{AccelerationPrior, MotionPrior};
+pub use prior::{AngularAccelerationPrior, LinearAccelerationPrior, MotionPrior};
 pub use solution::{Reprojection, Solution, Trajectory};
 pub use solve::{Adjusted, adjust};
-pub use spacing::{SpacingChoice, SpacingOptions, SpacingTrial, choose_knot_spacing};
+pub use spacing::{
+    SpacingChoice, SpacingOptions, SpacingTrial, choose_knot_spacing, choose_position_knot_spacing,
+};

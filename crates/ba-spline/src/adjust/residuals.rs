@@ -5,19 +5,20 @@
 //!
 //! ```text
 //! PerFrameReprojection      blocks [pose_f, X, K]                      pose = pose_f
-//! BSplineReprojection       blocks [c_i, c_i+1, c_i+2, c_i+3, X, K]    pose = segment_pose(c, u)
+//! BSplineReprojection       blocks [Q_i..Q_i+3, c_j..c_j+3, X, K]       pose = segment_pose(Q, u_rot, c, u_pos)
 //! NaturalSplineReprojection blocks [chunk_0 .. chunk_j, X, K]         pose = (q/|q|, t),
 //!                                                                      p_c = Σ_m W[k, m] x[m·7 + c]
 //! ```
 //!
 //! Jacobians are with respect to the blocks' tangents ([`ba_core::solver::residual`]): the pose
-//! blocks use the left update `[ω, v]` of [`ba_core::conventions`], points and intrinsics plain
-//! addition, the natural-spline coefficient chunks are Euclidean. With `P = pose · X` and
+//! blocks use the left update `[ω, v]` of [`ba_core::conventions`], the B-spline's control
+//! rotations its rotation part `φ`; control centres, points and intrinsics plain addition, the
+//! natural-spline coefficient chunks are Euclidean. With `P = pose · X` and
 //! `duv_dP` from the camera model:
 //!
 //! ```text
 //! dr/dδ_pose     = duv_dP · [−[P]×, I₃]                          (2 × 6)
-//! dr/dδ_control  = dr/dδ_pose · dpose_dcontrol_m                  (crate::trajectory)
+//! dr/dφ_k        = dr/dω · dω/dφ_k,   dr/dδc_k = dr/dv · dv/dδc_k   (crate::trajectory)
 //! dr/dx[m·7 + c] = W[k, m] · (dr/dδ_pose · dpose_dparams)[:, c]   (crate::natural_trajectory)
 //! dr/dX          = duv_dP · R,     dr/dK = duv_dparams
 //! ```
@@ -28,10 +29,10 @@
 use ba_core::camera::Camera;
 use ba_core::geometry::Pose;
 use ba_core::solver::Residual;
-use nalgebra::{Matrix2x6, SMatrix, Vector2, Vector3};
+use nalgebra::{Matrix2x6, Quaternion, SMatrix, UnitQuaternion, Vector2, Vector3};
 
 use crate::natural_trajectory::pose_from_params_with_jacobian;
-use crate::trajectory::segment_pose_with_jacobians;
+use crate::trajectory::{segment_pose, segment_pose_with_jacobians};
 
 /// Projection of a world point through a pose, with what the residuals chain.
 struct Projected {
@@ -134,16 +135,24 @@ impl Residual for PerFrameReprojection {
     }
 }
 
-/// B-spline trajectory: blocks `[control i, i+1, i+2, i+3, point, intrinsics]`, the frame at
-/// normalised time `u` of segment `i`.
+/// B-spline trajectory: blocks `[rotation i, …, i+3, centre j, …, j+3, point, intrinsics]`,
+/// the frame at normalised time `u_rot` of rotation segment `i` and `u_pos` of position
+/// segment `j`.
 #[derive(Debug, Clone)]
 pub struct BSplineReprojection {
     /// The camera model.
     pub camera: Camera,
     /// The measurement in pixels.
     pub uv_px: Vector2<f64>,
-    /// Normalised time of the frame in its segment, `u ∈ [0, 1]`.
-    pub u: f64,
+    /// Normalised time of the frame in its rotation segment, `u ∈ [0, 1]`.
+    pub u_rot: f64,
+    /// Normalised time of the frame in its position segment, `u ∈ [0, 1]`.
+    pub u_pos: f64,
+}
+
+/// A unit quaternion from a rotation block `[qw, qx, qy, qz]`.
+pub fn rotation_from_block(v: &[f64]) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(Quaternion::new(v[0], v[1], v[2], v[3]))
 }
 
 impl Residual for BSplineReprojection {
@@ -157,34 +166,49 @@ impl Residual for BSplineReprojection {
         residual: &mut [f64],
         jacobians: &mut [Option<&mut [f64]>],
     ) -> bool {
-        let controls: [Pose; 4] = std::array::from_fn(|m| Pose::from_block(params[m]));
+        let rotations: [UnitQuaternion<f64>; 4] =
+            std::array::from_fn(|m| rotation_from_block(params[m]));
+        let centres: [Vector3<f64>; 4] = std::array::from_fn(|m| {
+            let c = params[4 + m];
+            Vector3::new(c[0], c[1], c[2])
+        });
         let want = jacobians.iter().any(Option::is_some);
-        let (pose, dpose_dcontrol) = if want {
-            segment_pose_with_jacobians(&controls, self.u)
+        let (pose, dpose) = if want {
+            let (pose, j) =
+                segment_pose_with_jacobians(&rotations, self.u_rot, &centres, self.u_pos);
+            (pose, Some(j))
         } else {
             (
-                crate::trajectory::segment_pose(&controls, self.u),
-                [nalgebra::Matrix6::zeros(); 4],
+                segment_pose(&rotations, self.u_rot, &centres, self.u_pos),
+                None,
             )
         };
         let Some(p) = project(
             &self.camera,
-            params[5],
+            params[9],
             &pose,
-            params[4],
+            params[8],
             &self.uv_px,
-            jacobians[5].as_deref_mut(),
+            jacobians[9].as_deref_mut(),
             want,
         ) else {
             return false;
         };
         write_residual(&p, residual);
-        for (m, d) in dpose_dcontrol.iter().enumerate() {
+        let Some(dpose) = dpose else {
+            return true;
+        };
+        let dr_domega = p.duv_dpose.fixed_view::<2, 3>(0, 0).into_owned();
+        let dr_dv = p.duv_dpose.fixed_view::<2, 3>(0, 3).into_owned();
+        for m in 0..4 {
             if let Some(j) = jacobians[m].as_deref_mut() {
-                write_row_major(&(p.duv_dpose * d), j);
+                write_row_major(&(dr_domega * dpose.domega_drotation[m]), j);
+            }
+            if let Some(j) = jacobians[4 + m].as_deref_mut() {
+                write_row_major(&(dr_dv * dpose.dv_dcentre[m]), j);
             }
         }
-        if let Some(j) = jacobians[4].as_deref_mut() {
+        if let Some(j) = jacobians[8].as_deref_mut() {
             write_row_major(&p.duv_dpw, j);
         }
         true

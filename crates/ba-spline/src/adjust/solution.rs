@@ -8,6 +8,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use super::build::{PoseBlocks, TrajectoryProblem};
 use super::data::MovingCamera;
+use super::residuals::rotation_from_block;
 use crate::natural_trajectory::NaturalSplineTrajectory;
 use crate::trajectory::BSplineTrajectory;
 
@@ -67,12 +68,26 @@ impl TrajectoryProblem {
                     .map(|b| b.map(|b| p.values(b).map(pose_from)).transpose())
                     .collect::<Result<Vec<_>>>()?,
             ),
-            PoseBlocks::BSpline { knots, controls } => {
-                let controls = controls
+            PoseBlocks::BSpline {
+                rotation_knots,
+                rotations,
+                position_knots,
+                centres,
+            } => {
+                let rotations = rotations
                     .iter()
-                    .map(|b| p.values(*b).map(pose_from))
+                    .map(|b| p.values(*b).map(rotation_from_block))
                     .collect::<Result<Vec<_>>>()?;
-                Trajectory::BSpline(BSplineTrajectory::new(knots.t0(), knots.dt(), controls)?)
+                let centres = centres
+                    .iter()
+                    .map(|b| p.values(*b).map(|v| Vector3::new(v[0], v[1], v[2])))
+                    .collect::<Result<Vec<_>>>()?;
+                Trajectory::BSpline(BSplineTrajectory::split(
+                    *rotation_knots,
+                    rotations,
+                    *position_knots,
+                    centres,
+                )?)
             }
             PoseBlocks::NaturalSpline {
                 frames,
@@ -120,7 +135,7 @@ impl Trajectory {
     pub fn raw_pose_parameters(&self) -> usize {
         match self {
             Trajectory::PerFrame(poses) => 6 * poses.iter().flatten().count(),
-            Trajectory::BSpline(s) => 6 * s.controls().len(),
+            Trajectory::BSpline(s) => 3 * (s.rotations().len() + s.centres().len()),
             Trajectory::NaturalSpline { spline, .. } => spline.coefficients().len(),
         }
     }

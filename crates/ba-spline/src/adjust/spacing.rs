@@ -1,4 +1,6 @@
-//! Choosing the B-spline knot spacing by held-out frames.
+//! Choosing the B-spline knot spacings by held-out frames: first the spacing of the
+//! rotations and positions together ([`choose_knot_spacing`]), then, with the rotations at
+//! that spacing, a coarser spacing of the positions ([`choose_position_knot_spacing`]).
 //!
 //! ```text
 //! held-out frames   every `holdout_every`-th observed frame (offset holdout_every/2), never
@@ -17,12 +19,19 @@
 //! reported and skipped); too coarse a spacing cannot follow the motion. The tolerance prefers
 //! fewer parameters when the prediction is as good within noise. The candidates are multiples
 //! of the median frame interval ([`default_candidates`]).
+//!
+//! The second search keeps the rotations at the first one's spacing `Δt_r` and tries the
+//! centres at [`POSITION_MULTIPLES`] of it ([`position_candidates`]), with the same folds and
+//! the same rule. A camera on a vehicle, a dolly or in a hand turns faster than it moves: its
+//! orientation pitches and rolls at frequencies its centre, carried by a mass, does not
+//! follow, so the centres are often predicted as well by a coarser curve with fewer unknowns.
 
 use ba_core::solver::SolveOptions;
 use ba_core::{Error, Result};
 
 use super::build::{BuildOptions, Model};
 use super::data::MovingCamera;
+use super::solution::Trajectory;
 use super::solve::adjust;
 
 /// Default relative tolerance of the choice.
@@ -35,6 +44,11 @@ pub const DEFAULT_HOLDOUT_EVERY: usize = 5;
 pub const CANDIDATE_MULTIPLES: [f64; 20] = [
     1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 16.0, 20.0, 24.0, 32.0, 48.0, 64.0,
     96.0, 128.0, 192.0,
+];
+
+/// Multiples of the rotation spacing tried for the positions by [`position_candidates`].
+pub const POSITION_MULTIPLES: [f64; 12] = [
+    1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0,
 ];
 
 /// Options of [`choose_knot_spacing`].
@@ -56,7 +70,9 @@ pub struct SpacingOptions {
 pub struct SpacingTrial {
     /// Knot spacing, seconds.
     pub knot_spacing_s: f64,
-    /// Control poses of the training fit (0 when refused).
+    /// Controls of the curve being chosen in the training fit (control rotations for
+    /// [`choose_knot_spacing`], control centres for [`choose_position_knot_spacing`]; 0 when
+    /// refused).
     pub controls: usize,
     /// Free pose parameters of the training fit.
     pub pose_parameters: usize,
@@ -125,6 +141,28 @@ pub fn default_candidates(times: &[f64]) -> Result<Vec<f64>> {
     Ok(out)
 }
 
+/// [`POSITION_MULTIPLES`] of `rotation_spacing_s`, stopping after the first that spans
+/// `times` (sorted) with the minimum of 4 controls.
+pub fn position_candidates(times: &[f64], rotation_spacing_s: f64) -> Result<Vec<f64>> {
+    if times.len() < 2 || !(rotation_spacing_s.is_finite() && rotation_spacing_s > 0.0) {
+        return Err(Error::Invalid(format!(
+            "choosing a position knot spacing needs at least 2 frames with times and a \
+             rotation spacing > 0 (got {} frames, {rotation_spacing_s} s)",
+            times.len()
+        )));
+    }
+    let span = times[times.len() - 1] - times[0];
+    let mut out = Vec::new();
+    for m in POSITION_MULTIPLES {
+        let dt = m * rotation_spacing_s;
+        out.push(dt);
+        if dt >= span {
+            break;
+        }
+    }
+    Ok(out)
+}
+
 impl SpacingOptions {
     /// The defaults for `data`'s frame times.
     pub fn for_data(data: &MovingCamera) -> Result<Self> {
@@ -133,6 +171,15 @@ impl SpacingOptions {
             holdout_every: DEFAULT_HOLDOUT_EVERY,
             tolerance: DEFAULT_TOLERANCE,
             folds: DEFAULT_FOLDS,
+        })
+    }
+
+    /// The defaults of the position search for `data` with rotations every
+    /// `rotation_spacing_s` seconds.
+    pub fn for_positions(data: &MovingCamera, rotation_spacing_s: f64) -> Result<Self> {
+        Ok(SpacingOptions {
+            candidates: position_candidates(&data.times("B-spline")?, rotation_spacing_s)?,
+            ..Self::for_data(data)?
         })
     }
 }
@@ -162,6 +209,42 @@ pub fn choose_knot_spacing(
     solve_options: &SolveOptions,
     options: &SpacingOptions,
 ) -> Result<SpacingChoice> {
+    choose(data, build_options, solve_options, options, None)
+}
+
+/// With the rotations every `rotation_spacing_s` seconds, evaluates every candidate spacing
+/// of the centres on held-out frames and chooses one (see the module doc); otherwise as
+/// [`choose_knot_spacing`].
+pub fn choose_position_knot_spacing(
+    data: &MovingCamera,
+    build_options: &BuildOptions,
+    solve_options: &SolveOptions,
+    options: &SpacingOptions,
+    rotation_spacing_s: f64,
+) -> Result<SpacingChoice> {
+    choose(
+        data,
+        build_options,
+        solve_options,
+        options,
+        Some(rotation_spacing_s),
+    )
+}
+
+/// The search of both: a candidate `Δt` is the spacing of rotations and centres, or of the
+/// centres alone when the rotations have `rotation_spacing_s`.
+fn choose(
+    data: &MovingCamera,
+    build_options: &BuildOptions,
+    solve_options: &SolveOptions,
+    options: &SpacingOptions,
+    rotation_spacing_s: Option<f64>,
+) -> Result<SpacingChoice> {
+    let position_search = rotation_spacing_s.is_some();
+    let model_of = |dt: f64| Model::BSpline {
+        knot_spacing_s: rotation_spacing_s.unwrap_or(dt),
+        position_knot_spacing_s: dt,
+    };
     if options.holdout_every < 2
         || !(1..=options.holdout_every).contains(&options.folds)
         || !(options.tolerance.is_finite() && options.tolerance >= 0.0)
@@ -199,7 +282,7 @@ pub fn choose_knot_spacing(
             break;
         }
         let mut opts = build_options.clone();
-        opts.model = Model::BSpline { knot_spacing_s: dt };
+        opts.model = model_of(dt);
         let mut trial = SpacingTrial {
             knot_spacing_s: dt,
             controls: 0,
@@ -214,8 +297,13 @@ pub fn choose_knot_spacing(
             match adjust(train, &opts, solve_options, |_| {}) {
                 Ok(fit) => {
                     let held = fit.solution.reprojection(data, heldout_obs)?;
-                    if trial.controls == 0 {
-                        trial.controls = fit.solution.trajectory.raw_pose_parameters() / 6;
+                    if let (0, Trajectory::BSpline(s)) = (trial.controls, &fit.solution.trajectory)
+                    {
+                        trial.controls = if position_search {
+                            s.centres().len()
+                        } else {
+                            s.rotations().len()
+                        };
                         trial.pose_parameters = fit.report.pose_parameters;
                     }
                     let r = &fit.reprojection;

@@ -7,7 +7,7 @@ use ba_core::geometry::{Pose, so3};
 use ba_core::sim::{self, Preset, SimOptions, VehicleOptions};
 use ba_core::solver::{Manifold, Residual, SolveOptions};
 use ba_core::testing::{assert_dyn_jacobian_close, numeric_jacobian_dyn, rng};
-use nalgebra::{DMatrix, DVector, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -151,13 +151,21 @@ fn check_residual_scaled(
             moved[b] = plus(*m, &params[b], &delta);
             evaluate(res, &moved).unwrap()
         };
-        let numeric = numeric_jacobian_dyn(f, &DVector::zeros(tangent[b]));
+        let zero = DVector::zeros(tangent[b]);
+        let numeric = numeric_jacobian_dyn(f, &zero);
+        // The same quotient with twice the step (`g(δ) = f(2δ)`): the spread of the two bounds
+        // the rounding noise of the differences (about 1e-9 of the output scale with the
+        // default step, more through the spline's product of exponentials), which a block
+        // whose entries are all small (a control weighing ~1e-6 at u → 1) would otherwise
+        // fail on. A wrong entry differs by far more than the spread.
+        let numeric_2h = numeric_jacobian_dyn(|d| f(&(d * 2.0)), &zero) / 2.0;
+        let noise = (&numeric - &numeric_2h).amax() / out;
         assert_dyn_jacobian_close(
             &(analytic / out),
             &(numeric / out),
             REL,
-            ABS,
-            &format!("{context}: block {b} / {out}"),
+            ABS + 2.0 * noise,
+            &format!("{context}: block {b} / {out} (noise floor {noise:.1e})"),
         );
     }
 }
@@ -227,35 +235,38 @@ fn bspline_residual_jacobians_match_central_differences() {
     for case in 0..RANDOM_INPUTS {
         let camera = random_camera(&mut r);
         let first = random_pose(&mut r);
-        let controls: [Pose; 4] = std::array::from_fn(|_| {
-            let q = so3::exp(&vec3(&mut r, 0.3)) * first.rotation;
-            let c = -(first.rotation.inverse() * first.translation) + vec3(&mut r, 1.0);
-            Pose::new(q, -(q * c))
-        });
-        // u = 0 and u = 1 (the segment's ends) as named edge cases.
-        let u = match case % 10 {
+        let c0 = -(first.rotation.inverse() * first.translation);
+        let rotations: [UnitQuaternion<f64>; 4] =
+            std::array::from_fn(|_| so3::exp(&vec3(&mut r, 0.3)) * first.rotation);
+        let centres: [Vector3<f64>; 4] = std::array::from_fn(|_| c0 + vec3(&mut r, 1.0));
+        // u = 0 and u = 1 (the segments' ends) as named edge cases, for either curve.
+        let mut u = || match case % 10 {
             0 => 0.0,
             1 => 1.0,
             _ => r.random_range(0.0..1.0),
         };
-        let pose = segment_pose(&controls, u);
+        let (u_rot, u_pos) = (u(), u());
+        let pose = segment_pose(&rotations, u_rot, &centres, u_pos);
         let x = point_in_front(&mut r, &pose);
         let res = BSplineReprojection {
             camera,
             uv_px: observed(&camera, &pose, &x, &mut r),
-            u,
+            u_rot,
+            u_pos,
         };
-        let mut params: Vec<Vec<f64>> = controls.iter().map(|c| c.to_array().to_vec()).collect();
+        let mut params: Vec<Vec<f64>> =
+            rotations.iter().map(|q| vec![q.w, q.i, q.j, q.k]).collect();
+        params.extend(centres.iter().map(|c| c.as_slice().to_vec()));
         params.push(x.as_slice().to_vec());
         params.push(camera.params());
-        let mut manifolds = vec![Manifold::Pose; 4];
-        manifolds.extend([Manifold::Euclidean, Manifold::Euclidean]);
+        let mut manifolds = vec![Manifold::Rotation; 4];
+        manifolds.extend([Manifold::Euclidean; 6]);
         check_residual(
             &res,
             &res.uv_px,
             &params,
             &manifolds,
-            &format!("bspline case {case}, u = {u}"),
+            &format!("bspline case {case}, u = {u_rot} (rotation), {u_pos} (position)"),
         );
     }
 }
@@ -402,8 +413,10 @@ fn assembled_jacobians_match_finite_differences() {
     let (data, _) = vehicle(12, 80, false, 3);
     for model in [
         Model::PerFrame,
+        Model::bspline(0.25),
         Model::BSpline {
             knot_spacing_s: 0.25,
+            position_knot_spacing_s: 0.6,
         },
         Model::NaturalSpline,
     ] {
@@ -520,13 +533,7 @@ fn quiet_options() -> SolveOptions {
 #[test]
 fn every_model_solves_a_small_vehicle_problem() {
     let (data, truth) = vehicle(24, 150, false, 5);
-    for model in [
-        Model::PerFrame,
-        Model::BSpline {
-            knot_spacing_s: 0.2,
-        },
-        Model::NaturalSpline,
-    ] {
+    for model in [Model::PerFrame, Model::bspline(0.2), Model::NaturalSpline] {
         let out = adjust(&data, &BuildOptions::new(model), &quiet_options(), |_| {}).unwrap();
         assert!(out.problem.excluded.frames.is_empty(), "{:?}", out.warnings);
         // σ = 0.5 px per coordinate: the RMS of the 2-D residual is about 0.5·√2.
@@ -574,9 +581,7 @@ fn sparse_vehicle_spline_estimates_the_frames_per_frame_ba_drops() {
     }
     let spline = adjust(
         &data,
-        &BuildOptions::new(Model::BSpline {
-            knot_spacing_s: 0.5,
-        }),
+        &BuildOptions::new(Model::bspline(0.5)),
         &quiet_options(),
         |_| {},
     )
@@ -663,9 +668,7 @@ fn sparse_vehicle_bspline_reaches_the_same_minimum_from_the_truth() {
     // cost and the same poses as from the perturbed start, and the truth's fit has a clearly
     // higher cost, so the data themselves prefer the drifted solution (measured, seed 1:
     // 179.5 at the truth's fit, 108.834 at the minimum from either start).
-    let model = Model::BSpline {
-        knot_spacing_s: 0.4,
-    };
+    let model = Model::bspline(0.4);
     for seed in [1, 8] {
         let scene = sim::generate(
             &Preset::Vehicle(VehicleOptions {
@@ -722,56 +725,78 @@ fn acceleration_prior_jacobians_match_central_differences() {
         let first = random_pose(&mut r);
         // Nearby controls as along a trajectory, and some far apart (up to 1.5 rad).
         let spread = if case % 5 == 0 { 1.5 } else { 0.2 };
-        let controls: [Pose; 3] = std::array::from_fn(|_| {
-            let q = so3::exp(&vec3(&mut r, spread)) * first.rotation;
-            let c = -(first.rotation.inverse() * first.translation) + vec3(&mut r, 5.0);
-            Pose::new(q, -(q * c))
-        });
-        let res = AccelerationPrior {
+        let c0 = -(first.rotation.inverse() * first.translation);
+        let rotations: Vec<Vec<f64>> = (0..3)
+            .map(|_| {
+                let q = so3::exp(&vec3(&mut r, spread)) * first.rotation;
+                vec![q.w, q.i, q.j, q.k]
+            })
+            .collect();
+        let centres: Vec<Vec<f64>> = (0..3)
+            .map(|_| (c0 + vec3(&mut r, 5.0)).as_slice().to_vec())
+            .collect();
+        let angular = AngularAccelerationPrior {
             knot_spacing_s: r.random_range(0.05..2.0),
-            prior: MotionPrior {
-                sigma_acc: r.random_range(0.1..5.0),
-                sigma_angacc: r.random_range(0.1..5.0),
-            },
+            sigma: r.random_range(0.1..5.0),
         };
-        let params: Vec<Vec<f64>> = controls.iter().map(|c| c.to_array().to_vec()).collect();
-        let refs: Vec<&[f64]> = params.iter().map(Vec::as_slice).collect();
-        let mut storage = vec![vec![0.0; 36]; 3];
-        let mut value = DVector::zeros(6);
-        {
-            let mut jacs: Vec<Option<&mut [f64]>> =
-                storage.iter_mut().map(|s| Some(s.as_mut_slice())).collect();
-            assert!(res.evaluate(&refs, value.as_mut_slice(), &mut jacs));
-        }
-        let plain = evaluate(&res, &params).unwrap();
-        assert_eq!(plain, value, "case {case}: value differs without Jacobians");
-        // Rounding scale of the output: the centres (size |c|) enter scaled by 1/(Δt² σ_a),
-        // the rotation vectors (size ≤ π) by 1/(Δt² σ_α).
-        let dt2 = res.knot_spacing_s * res.knot_spacing_s;
-        let centre = controls
+        let linear = LinearAccelerationPrior {
+            knot_spacing_s: r.random_range(0.05..2.0),
+            sigma: r.random_range(0.1..5.0),
+        };
+        // Rounding scale of the output: the rotation vectors (size ≤ π) enter scaled by
+        // 1/(Δt² σ_α), the centres (size |c|) by 1/(Δt² σ_a).
+        let rot_scale = std::f64::consts::PI / (angular.knot_spacing_s.powi(2) * angular.sigma);
+        let centre = centres
             .iter()
-            .map(|p| (p.rotation.inverse() * p.translation).amax())
-            .fold(0.0, f64::max);
-        let out = (centre / (dt2 * res.prior.sigma_acc))
-            .max(std::f64::consts::PI / (dt2 * res.prior.sigma_angacc))
-            .max(value.amax())
-            .max(1.0);
-        for b in 0..3 {
-            let analytic = DMatrix::from_row_slice(6, 6, &storage[b]);
-            let f = |delta: &DVector<f64>| {
-                let mut moved = params.clone();
-                moved[b] = plus(Manifold::Pose, &params[b], delta.as_slice());
-                evaluate(&res, &moved).unwrap()
-            };
-            let numeric = numeric_jacobian_dyn(f, &DVector::zeros(6));
-            assert_dyn_jacobian_close(
-                &(analytic / out),
-                &(numeric / out),
-                REL,
-                ABS,
-                &format!("acceleration prior case {case}: block {b} / {out}"),
-            );
-        }
+            .flatten()
+            .fold(0.0_f64, |m, x| m.max(x.abs()));
+        let pos_scale = centre / (linear.knot_spacing_s.powi(2) * linear.sigma);
+        let context = format!("case {case}");
+        check_prior(
+            &angular,
+            &rotations,
+            Manifold::Rotation,
+            rot_scale,
+            &context,
+        );
+        check_prior(&linear, &centres, Manifold::Euclidean, pos_scale, &context);
+    }
+}
+
+/// FD check of a 3-row prior residual on three blocks; `scale` is the output's rounding scale.
+fn check_prior(
+    res: &dyn Residual,
+    params: &[Vec<f64>],
+    manifold: Manifold,
+    scale: f64,
+    context: &str,
+) {
+    let refs: Vec<&[f64]> = params.iter().map(Vec::as_slice).collect();
+    let mut storage = vec![vec![0.0; 9]; 3];
+    let mut value = DVector::zeros(3);
+    {
+        let mut jacs: Vec<Option<&mut [f64]>> =
+            storage.iter_mut().map(|s| Some(s.as_mut_slice())).collect();
+        assert!(res.evaluate(&refs, value.as_mut_slice(), &mut jacs));
+    }
+    let plain = evaluate(res, params).unwrap();
+    assert_eq!(plain, value, "{context}: value differs without Jacobians");
+    let out = scale.max(value.amax()).max(1.0);
+    for b in 0..3 {
+        let analytic = DMatrix::from_row_slice(3, 3, &storage[b]);
+        let f = |delta: &DVector<f64>| {
+            let mut moved = params.to_vec();
+            moved[b] = plus(manifold, &params[b], delta.as_slice());
+            evaluate(res, &moved).unwrap()
+        };
+        let numeric = numeric_jacobian_dyn(f, &DVector::zeros(3));
+        assert_dyn_jacobian_close(
+            &(analytic / out),
+            &(numeric / out),
+            REL,
+            ABS,
+            &format!("{context}: {manifold:?} prior block {b} / {out}"),
+        );
     }
 }
 
@@ -784,25 +809,43 @@ fn acceleration_prior_is_zero_on_uniform_motion_and_gaussian_in_units() {
         sigma_acc: 2.0,
         sigma_angacc: 0.5,
     };
-    let res = AccelerationPrior {
+    let angular = AngularAccelerationPrior {
         knot_spacing_s: dt,
-        prior,
+        sigma: prior.sigma_angacc,
+    };
+    let linear = LinearAccelerationPrior {
+        knot_spacing_s: dt,
+        sigma: prior.sigma_acc,
     };
     let axis = Vector3::new(0.0, 0.0, 1.0);
     let (a, alpha, w0, v0) = (3.0, 0.2, 0.1, Vector3::new(10.0, 1.0, 0.0));
     for (acc, angacc) in [(0.0, 0.0), (a, alpha)] {
-        let params: Vec<Vec<f64>> = (0..3)
-            .map(|j| {
-                let t = j as f64 * dt;
+        let times = [0.0, dt, 2.0 * dt];
+        let rotations: Vec<Vec<f64>> = times
+            .iter()
+            .map(|t| {
                 let q = so3::exp(&(axis * (w0 * t + 0.5 * angacc * t * t)));
-                let c = v0 * t + Vector3::new(0.5 * acc * t * t, 0.0, 0.0);
-                Pose::new(q, -(q * c)).to_array().to_vec()
+                vec![q.w, q.i, q.j, q.k]
             })
             .collect();
-        let value = evaluate(&res, &params).unwrap();
-        let expected = [0.0, 0.0, angacc / 0.5, acc / 2.0, 0.0, 0.0];
-        for (v, e) in value.iter().zip(expected) {
-            assert!((v - e).abs() < 1e-9, "{value:?} vs {expected:?}");
+        let centres: Vec<Vec<f64>> = times
+            .iter()
+            .map(|t| {
+                (v0 * *t + Vector3::new(0.5 * acc * t * t, 0.0, 0.0))
+                    .as_slice()
+                    .to_vec()
+            })
+            .collect();
+        let rot = evaluate(&angular, &rotations).unwrap();
+        let pos = evaluate(&linear, &centres).unwrap();
+        let expected_rot = [0.0, 0.0, angacc / 0.5];
+        let expected_pos = [acc / 2.0, 0.0, 0.0];
+        for (v, e) in rot
+            .iter()
+            .chain(pos.iter())
+            .zip(expected_rot.iter().chain(&expected_pos))
+        {
+            assert!((v - e).abs() < 1e-9, "{rot:?} {pos:?}");
         }
     }
     assert_eq!(MotionPrior::parse("2").unwrap().sigma_angacc, 2.0);
@@ -815,30 +858,29 @@ fn acceleration_prior_is_zero_on_uniform_motion_and_gaussian_in_units() {
 #[test]
 fn bspline_with_motion_prior_has_checked_jacobians_and_solves_the_sparse_vehicle() {
     let (data, _) = vehicle(12, 80, false, 3);
-    let mut options = BuildOptions::new(Model::BSpline {
-        knot_spacing_s: 0.25,
-    });
+    let mut options = BuildOptions::new(Model::bspline(0.25));
     options.intrinsics = refine_all();
     options.motion_prior = Some(MotionPrior::parse("2,1").unwrap());
     let plain = build(&data, &BuildOptions::new(options.model)).unwrap();
     let built = build(&data, &options).unwrap();
     let check = ba_core::solver::check::jacobian(&built.problem).unwrap();
     assert!(check.passed(), "{check:?}");
-    let PoseBlocks::BSpline { controls, .. } = &built.poses else {
+    let PoseBlocks::BSpline {
+        rotations, centres, ..
+    } = &built.poses
+    else {
         panic!("not a B-spline")
     };
     assert_eq!(
         built.problem.num_residuals(),
-        plain.problem.num_residuals() + controls.len() - 2
+        plain.problem.num_residuals() + rotations.len() - 2 + centres.len() - 2
     );
     assert_eq!(built.gauge, plain.gauge);
 
     // The sparse vehicle: the rank check passes with the prior and every frame, including
     // those with fewer than 3 points, is estimated.
     let (data, _) = vehicle(60, 400, true, 1);
-    let mut options = BuildOptions::new(Model::BSpline {
-        knot_spacing_s: 0.4,
-    });
+    let mut options = BuildOptions::new(Model::bspline(0.4));
     options.motion_prior = Some(MotionPrior::parse("2,1").unwrap());
     let out = adjust(&data, &options, &quiet_options(), |_| {}).unwrap();
     assert!(out.problem.excluded.frames.is_empty());

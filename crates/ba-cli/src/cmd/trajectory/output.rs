@@ -137,24 +137,60 @@ pub fn trajectory_value(
     root.insert("camera".into(), Value::Object(cam));
     match &solution.trajectory {
         Trajectory::BSpline(s) => {
+            let (rk, pk) = (s.rotation_knots(), s.position_knots());
             root.insert(
                 "knot_spacing_s".into(),
-                number(s.dt(), &|| "spacing".into())?,
+                number(rk.dt(), &|| "spacing".into())?,
             );
-            root.insert("t0".into(), number(s.t0(), &|| "t0".into())?);
-            let controls = s
-                .controls()
+            root.insert("t0".into(), number(rk.t0(), &|| "t0".into())?);
+            root.insert(
+                "position_knot_spacing_s".into(),
+                number(pk.dt(), &|| "position spacing".into())?,
+            );
+            root.insert(
+                "position_t0".into(),
+                number(pk.t0(), &|| "position t0".into())?,
+            );
+            if let Some(controls) = s.controls() {
+                let controls = controls
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| {
+                        let what = || format!("control {k}");
+                        Ok(json!({
+                            "time": number(rk.control_time(k), &what)?,
+                            "cam_from_world": pose_value(c, &what)?,
+                        }))
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                root.insert("controls".into(), Value::Array(controls));
+            }
+            let rotations = s
+                .rotations()
                 .iter()
                 .enumerate()
-                .map(|(k, c)| {
-                    let what = || format!("control {k}");
+                .map(|(k, q)| {
+                    let what = || format!("control rotation {k}");
                     Ok(json!({
-                        "time": number(s.knots().control_time(k), &what)?,
-                        "cam_from_world": pose_value(c, &what)?,
+                        "time": number(rk.control_time(k), &what)?,
+                        "rotation": numbers(&[q.w, q.i, q.j, q.k], &what)?,
                     }))
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            root.insert("controls".into(), Value::Array(controls));
+            root.insert("rotation_controls".into(), Value::Array(rotations));
+            let centres = s
+                .centres()
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let what = || format!("control centre {k}");
+                    Ok(json!({
+                        "time": number(pk.control_time(k), &what)?,
+                        "centre": numbers(c.as_slice(), &what)?,
+                    }))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            root.insert("position_controls".into(), Value::Array(centres));
         }
         Trajectory::NaturalSpline { spline, t0_s, dt_s } => {
             root.insert("t0".into(), number(*t0_s, &|| "t0".into())?);
