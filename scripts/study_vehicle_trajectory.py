@@ -123,6 +123,7 @@ def evaluate(summary: dict, stderr: str, obs: dict) -> dict:
     n_frames = len(obs["frames"])
     return {
         "knot_spacing_s": bs["knot_spacing_s"],
+        "position_knot_spacing_s": bs.get("position_knot_spacing_s", bs["knot_spacing_s"]),
         "pf_frames": pf["frames_estimated"],
         "bs_frames": bs["frames_estimated"],
         "frames": n_frames,
@@ -148,6 +149,8 @@ def main() -> int:
     ap.add_argument("--bacal", default=os.path.join(ROOT, "target", "release", "bacal"))
     ap.add_argument("--seeds", type=seeds_arg, default=seeds_arg("1-24"))
     ap.add_argument("--knot-spacing", default="auto")
+    ap.add_argument("--speed-variation", type=float, default=0.0,
+                    help="m/s: `bacal simulate --speed-variation` (0: constant speed)")
     ap.add_argument("--position-knot-spacing", default=None,
                     help="auto|same|SECONDS (bacal's default when omitted)")
     ap.add_argument("--motion-prior", default=None,
@@ -168,7 +171,8 @@ def main() -> int:
         if a.noise_draws > 0:
             d = os.path.join(tmp, "geometry")
             run([a.bacal, "simulate", "--preset", "vehicle", "--sparse", "--seed",
-                 str(a.geometry_seed), "--noise-px", "0", "--out", d])
+                 str(a.geometry_seed), "--noise-px", "0", "--speed-variation",
+                 str(a.speed_variation), "--out", d])
             clean = json.load(open(os.path.join(d, "observations.json")))
             rng = np.random.default_rng(a.noise_seed)
             for k in range(a.noise_draws):
@@ -188,7 +192,7 @@ def main() -> int:
             for seed in a.seeds:
                 d = os.path.join(tmp, f"seed{seed}")
                 run([a.bacal, "simulate", "--preset", "vehicle", "--sparse", "--seed",
-                     str(seed), "--out", d])
+                     str(seed), "--speed-variation", str(a.speed_variation), "--out", d])
                 path = os.path.join(d, "observations.json")
                 r = evaluate_all(a.bacal, d, path, a.knot_spacing, a.motion_prior)
                 r["run"] = seed
@@ -268,13 +272,15 @@ def main() -> int:
               f"{'yes' if summary['starved_checks_pass'] else 'NO'}")
     else:
         what = "draw" if a.noise_draws else "seed"
-        print(f"| {what} | Δt s | per-frame frames | per-frame pos m | per-frame angle ° | "
+        print(f"| {what} | Δt s (rotations / positions) | per-frame frames | per-frame pos m | "
+              "per-frame angle ° | "
               "bspline pos m | bspline angle ° | Δ pos | Δ angle | Δ pos (common) | "
               "Δ angle (common) | < 3-pt frames: rank deficient in per-frame / estimated "
               "by bspline |")
         print("|" + " --- |" * 12)
         for r in results:
-            print(f"| {r['run']} | {r['knot_spacing_s']:.2f} | {r['pf_frames']}/{r['frames']} | "
+            print(f"| {r['run']} | {r['knot_spacing_s']:.2f} / {r['position_knot_spacing_s']:.2f} | "
+                  f"{r['pf_frames']}/{r['frames']} | "
                   f"{r['pf_pos']:.3f} | {r['pf_ang']:.3f} | {r['bs_pos']:.3f} | "
                   f"{r['bs_ang']:.3f} | {pct(r['d_pos'])} | {pct(r['d_ang'])} | "
                   f"{pct(r['dc_pos'])} | {pct(r['dc_ang'])} | {r['starved']}: "

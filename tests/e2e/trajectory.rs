@@ -109,6 +109,100 @@ fn sparse_vehicle_bspline_beats_per_frame_and_estimates_the_starved_frames() {
 }
 
 #[test]
+fn sparse_vehicle_automatic_spacings_meet_the_issue_6_target() {
+    // Issue #6's acceptance on the default scene (seed 1): with the position spacing chosen
+    // by held-out frames, the B-spline's position and angle errors on the frames both models
+    // estimate are at least 30 % below per-frame BA's (measured −68 % / −57 %). The rotation
+    // spacing is the 0.4 s that `--knot-spacing auto` chooses here (its search takes a
+    // minute in a debug build).
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, &["--sparse"]);
+    let truth = path(d, "truth.json");
+    let out = adjust(
+        d,
+        &[
+            "--knot-spacing",
+            "0.4",
+            "--position-knot-spacing",
+            "auto",
+            "--compare",
+            "--truth",
+            &truth,
+            "--json",
+        ],
+    );
+    let err = stderr(&out);
+    assert!(
+        err.contains("position knot spacing by held-out frames"),
+        "{err}"
+    );
+    let s = summary(&out);
+    let (rot, pos) = (
+        s["knot_spacing_s"].as_f64().unwrap(),
+        s["position_knot_spacing_s"].as_f64().unwrap(),
+    );
+    assert!(pos > rot, "positions {pos} s, rotations {rot} s");
+    let curve = s["position_knot_spacing_curve"].as_array().unwrap();
+    assert!(curve.len() >= 2);
+    assert_eq!(curve[0]["knot_spacing_s"].as_f64().unwrap(), rot);
+    let rows = s["comparison"].as_array().unwrap();
+    let row = |name: &str| rows.iter().find(|r| r["model"] == name).unwrap().clone();
+    let pf = row("per-frame")["pose_errors"].clone();
+    let bs = row("bspline")["pose_errors_common_frames"].clone();
+    assert_eq!(bs["frames"], pf["frames"]);
+    for key in ["position_rms", "angle_rms_deg"] {
+        let (a, b) = (bs[key].as_f64().unwrap(), pf[key].as_f64().unwrap());
+        assert!(a <= 0.7 * b, "{key}: bspline {a} vs per-frame {b}");
+    }
+    assert_eq!(row("bspline")["frames_estimated"], 120);
+}
+
+#[test]
+fn position_knot_spacing_is_written_and_bad_values_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, &["--frames", "25", "--points", "150"]);
+    let traj = path(d, "traj.json");
+    let out = adjust(
+        d,
+        &[
+            "--knot-spacing",
+            "0.3",
+            "--position-knot-spacing",
+            "0.6",
+            "--output",
+            &traj,
+            "--json",
+        ],
+    );
+    let s = summary(&out);
+    assert_eq!(s["knot_spacing_s"], 0.3);
+    assert_eq!(s["position_knot_spacing_s"], 0.6);
+    let doc = read_json(Path::new(&traj));
+    assert_eq!(doc["position_knot_spacing_s"], 0.6);
+    // 2.4 s: 3 + ⌈2.4 / 0.3⌉ = 11 rotations, 3 + ⌈2.4 / 0.6⌉ = 7 centres; no common control
+    // poses.
+    assert_eq!(doc["rotation_controls"].as_array().unwrap().len(), 11);
+    assert_eq!(doc["position_controls"].as_array().unwrap().len(), 7);
+    assert!(doc.get("controls").is_none());
+    assert_eq!(s["pose_parameters"], 3 * (11 + 7) - 7);
+    // A fixed --knot-spacing keeps the positions on the same knots unless asked otherwise.
+    let same = summary(&adjust(d, &["--knot-spacing", "0.3", "--json"]));
+    assert_eq!(same["position_knot_spacing_s"], 0.3);
+
+    let bad = adjust(d, &["--position-knot-spacing", "fast"]);
+    assert_eq!(bad.status.code(), Some(2));
+    let err = stderr(&bad);
+    assert!(
+        err.contains("--position-knot-spacing") && err.contains("`fast`"),
+        "{err}"
+    );
+    let neg = adjust(d, &["--position-knot-spacing", "-1"]);
+    assert_eq!(neg.status.code(), Some(2), "{}", stderr(&neg));
+}
+
+#[test]
 fn outputs_are_json_tum_and_points_at_frames_and_at_a_rate() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

@@ -5,8 +5,8 @@
 //! Two models of a moving camera's `cam_from_world` pose as a function of time:
 //!
 //! - [`BSplineTrajectory`] ([`trajectory`]): a uniform cumulative cubic B-spline on
-//!   SO(3) × R³ with local support. The pose at any time `t` depends on four control poses,
-//!   so the Jacobian and the normal equations stay block-banded and it scales to any length.
+//!   SO(3) × R³ with local support, control rotations and control centres each on their own
+//!   knots. The pose at any time `t` depends on four of each, so the Jacobian and the normal equations stay block-banded and it scales to any length.
 //!   Built on [`basis`] (the basis functions), [`knots`] (segments, valid range,
 //!   [`controls_needed`]), [`so3`] and [`r3`] (the two halves of the curve) and [`fit`]
 //!   (initialisation from per-frame poses).

@@ -196,7 +196,7 @@ impl NaturalSplineLayout {
                  channels = {n} coefficients. Each coefficient reaches every later frame, so \
                  the reduced system is a dense {n} × {n} matrix, and its conditioning grows \
                  as M³ (≈ {:.1e} here, squared in the normal equations). Use the B-spline \
-                 trajectory (local support, 4 control poses per time) instead",
+                 trajectory (local support, 4 control rotations and centres per time) instead",
                 2.1 * (frames as f64).powi(3)
             )));
         }

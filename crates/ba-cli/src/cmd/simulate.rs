@@ -129,6 +129,10 @@ pub struct Args {
     /// vehicle: timestamp jitter as a fraction of the frame interval, in [0, 0.5).
     #[arg(long, default_value = "0", value_parser = non_negative)]
     pub time_jitter: f64,
+    /// vehicle: amplitude (m/s) of a speed oscillation of period 7 s around 10 m/s (the driver
+    /// speeding up and braking), in [0, 10); 0 keeps the constant speed.
+    #[arg(long, default_value = "0", value_parser = non_negative)]
+    pub speed_variation: f64,
 }
 
 impl Args {
@@ -161,6 +165,7 @@ impl Args {
                     .map_or(VehicleOptions::default().points, |p| p as usize),
                 sparse: self.sparse,
                 time_jitter: self.time_jitter,
+                speed_variation_m_s: self.speed_variation,
                 ..VehicleOptions::default()
             }),
         }

@@ -277,13 +277,20 @@ fn solve_options(args: &Args) -> SolveOptions {
 }
 
 fn print_curve(choice: &SpacingChoice, frames: usize, what: &str) {
+    let rule = if choice.tolerance > 0.0 {
+        format!(
+            "the largest spacing within {:.0}% of the best held-out RMS",
+            100.0 * choice.tolerance
+        )
+    } else {
+        "the spacing with the best held-out RMS".to_string()
+    };
     eprintln!(
         "{what} by held-out frames ({} folds holding out {} of {} frames in turn; chosen: \
-         the largest spacing within {:.0}% of the best held-out RMS):",
+         {rule}):",
         choice.folds,
         choice.heldout_frames.len(),
         frames,
-        100.0 * choice.tolerance
     );
     eprintln!("  spacing s  controls  pose params  train RMS px  held-out RMS px");
     for (k, t) in choice.trials.iter().enumerate() {

@@ -507,6 +507,33 @@ mod tests {
     }
 
     #[test]
+    fn vehicle_speed_variation_changes_the_speed_as_documented() {
+        // Speed between consecutive frames against 10 + A cos(2π t / 7 s), at the midpoint.
+        let (a, fps) = (3.0, 10.0);
+        let preset = Preset::Vehicle(VehicleOptions {
+            frames: 100,
+            fps,
+            speed_variation_m_s: a,
+            ..VehicleOptions::default()
+        });
+        let scene = generate(&preset, &SimOptions::default()).unwrap();
+        let centre = |f: &SimFrame| f.rig_from_world.inverse().translation;
+        for w in scene.frames.windows(2) {
+            let (t0, t1) = (w[0].time.unwrap(), w[1].time.unwrap());
+            let speed = (centre(&w[1]) - centre(&w[0])).norm() / (t1 - t0);
+            let tm = 0.5 * (t0 + t1);
+            let want = 10.0 + a * (std::f64::consts::TAU * tm / 7.0).cos();
+            // The chord of a 250 m arc and the midpoint rule differ by far less than 1 mm/s.
+            assert!((speed - want).abs() < 2e-3, "t = {tm}: {speed} vs {want}");
+        }
+        let too_fast = Preset::Vehicle(VehicleOptions {
+            speed_variation_m_s: 10.0,
+            ..VehicleOptions::default()
+        });
+        assert!(generate(&too_fast, &SimOptions::default()).is_err());
+    }
+
+    #[test]
     fn bad_options_are_errors_not_panics() {
         let bad = [
             Preset::Chessboard(ChessboardOptions {

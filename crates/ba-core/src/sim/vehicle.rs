@@ -3,8 +3,9 @@
 //!
 //! ```text
 //! world     x east, y north, z up (metres)
-//! road      an arc of radius 250 m starting at the origin heading east, driven at 10 m/s;
-//!           camera 1.5 m above the road
+//! road      an arc of radius 250 m starting at the origin heading east, driven at 10 m/s
+//!           (or, with `speed_variation` A, at 10 + A·cos(2π t / 7 s) m/s: accelerations up to
+//!           0.9·A m/s²); camera 1.5 m above the road
 //! camera    heading along the road plus a pan ψ(t) = 12°·sin(2π t / 6 s) (the rotation
 //!           around a target of the figure), pitch 1°·sin(2π t / 1.7 s) (suspension), roll
 //!           0.5°·sin(2π t / 2.3 s); 1280 × 720 brown camera, fx = fy = 900, mild distortion
@@ -46,6 +47,8 @@ pub struct VehicleOptions {
     pub sparse_points_per_frame: usize,
     /// Uniform timestamp jitter, as a fraction of the frame interval (0 = evenly spaced).
     pub time_jitter: f64,
+    /// Amplitude of the speed oscillation around 10 m/s (m/s, 0 = constant speed).
+    pub speed_variation_m_s: f64,
 }
 
 impl Default for VehicleOptions {
@@ -57,11 +60,13 @@ impl Default for VehicleOptions {
             sparse: false,
             sparse_points_per_frame: 6,
             time_jitter: 0.0,
+            speed_variation_m_s: 0.0,
         }
     }
 }
 
 const SPEED_M_S: f64 = 10.0;
+const SPEED_PERIOD_S: f64 = 7.0;
 const ROAD_RADIUS_M: f64 = 250.0;
 const CAMERA_HEIGHT_M: f64 = 1.5;
 const MAX_RANGE_M: f64 = 60.0;
@@ -80,9 +85,15 @@ fn road(s: f64) -> (Vector3<f64>, f64) {
     (p, angle)
 }
 
+/// Distance driven after `t` seconds: `∫ 10 + A cos(2π t / T) dt`.
+fn distance(t: f64, speed_variation: f64) -> f64 {
+    let w = std::f64::consts::TAU / SPEED_PERIOD_S;
+    SPEED_M_S * t + speed_variation / w * (w * t).sin()
+}
+
 /// True `cam_from_world` at time `t`.
-fn pose_at(t: f64) -> Result<Pose> {
-    let (center, heading) = road(SPEED_M_S * t);
+fn pose_at(t: f64, speed_variation: f64) -> Result<Pose> {
+    let (center, heading) = road(distance(t, speed_variation));
     let pan = 12.0_f64.to_radians() * (std::f64::consts::TAU * t / 6.0).sin();
     let pitch = 1.0_f64.to_radians() * (std::f64::consts::TAU * t / 1.7).sin();
     let roll = 0.5_f64.to_radians() * (std::f64::consts::TAU * t / 2.3).sin();
@@ -107,10 +118,11 @@ pub(super) fn generate(
         || !(o.fps.is_finite() && o.fps > 0.0)
         || o.points == 0
         || !(0.0..0.5).contains(&o.time_jitter)
+        || !(0.0..SPEED_M_S).contains(&o.speed_variation_m_s)
     {
         return Err(Error::Invalid(format!(
-            "vehicle preset needs ≥ 2 frames, fps > 0, ≥ 1 point and 0 ≤ time-jitter < 0.5 (got {} frames, fps {}, {} points, jitter {})",
-            o.frames, o.fps, o.points, o.time_jitter
+            "vehicle preset needs ≥ 2 frames, fps > 0, ≥ 1 point, 0 ≤ time-jitter < 0.5 and 0 ≤ speed-variation < {SPEED_M_S} m/s (got {} frames, fps {}, {} points, jitter {}, speed variation {})",
+            o.frames, o.fps, o.points, o.time_jitter, o.speed_variation_m_s
         )));
     }
     let camera = SimCamera {
@@ -127,7 +139,7 @@ pub(super) fn generate(
         rig_from_camera: Pose::identity(),
         exterior: None,
     };
-    let length = SPEED_M_S * o.frames as f64 / o.fps + 40.0;
+    let length = distance(o.frames as f64 / o.fps, o.speed_variation_m_s) + 40.0;
     let mut points = Vec::with_capacity(o.points);
     for id in 0..o.points {
         let (on_road, heading) = road(uniform(rng, -5.0, length));
@@ -152,7 +164,7 @@ pub(super) fn generate(
             0.0
         };
         let t = (i as f64 + if i == 0 { 0.0 } else { jitter }) / o.fps;
-        let pose = pose_at(t)?;
+        let pose = pose_at(t, o.speed_variation_m_s)?;
         let visible: Vec<(u32, nalgebra::Vector2<f64>)> = points
             .iter()
             .filter(|(_, p)| (pose.transform_point(p)).z < MAX_RANGE_M)

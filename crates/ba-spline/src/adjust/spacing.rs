@@ -21,10 +21,16 @@
 //! of the median frame interval ([`default_candidates`]).
 //!
 //! The second search keeps the rotations at the first one's spacing `Δt_r` and tries the
-//! centres at [`POSITION_MULTIPLES`] of it ([`position_candidates`]), with the same folds and
-//! the same rule. A camera on a vehicle, a dolly or in a hand turns faster than it moves: its
-//! orientation pitches and rolls at frequencies its centre, carried by a mass, does not
-//! follow, so the centres are often predicted as well by a coarser curve with fewer unknowns.
+//! centres at [`POSITION_MULTIPLES`] of it ([`position_candidates`]), with the same folds. A
+//! camera on a vehicle, a dolly or in a hand turns faster than it moves: its orientation
+//! pitches and rolls at frequencies its centre, carried by a mass, does not follow, so the
+//! centres are often predicted as well by a coarser curve with fewer unknowns, and the fewer
+//! unknowns drift less. Its rule is stricter: the spacing with the smallest held-out RMS
+//! ([`POSITION_TOLERANCE`] = 0). A centre curve that is too coarse is largely absorbed by the
+//! points, so it costs few pixels: on the sparse vehicle with a varying speed
+//! (`--speed-variation 3`, seed 5), positions every 1.6 s instead of 1.2 s raise the held-out
+//! RMS by 2 %, while the same spacing on noise-free data leaves a bias of 0.21 m / 0.22° in
+//! the poses (0.04 m / 0.03° at 1.2 s). A 5 % tolerance would accept it.
 
 use ba_core::solver::SolveOptions;
 use ba_core::{Error, Result};
@@ -50,6 +56,10 @@ pub const CANDIDATE_MULTIPLES: [f64; 20] = [
 pub const POSITION_MULTIPLES: [f64; 12] = [
     1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0,
 ];
+
+/// Relative tolerance of the position search ([`SpacingOptions::for_positions`]): none, the
+/// spacing with the smallest held-out RMS (see the module doc).
+pub const POSITION_TOLERANCE: f64 = 0.0;
 
 /// Options of [`choose_knot_spacing`].
 #[derive(Debug, Clone)]
@@ -179,6 +189,7 @@ impl SpacingOptions {
     pub fn for_positions(data: &MovingCamera, rotation_spacing_s: f64) -> Result<Self> {
         Ok(SpacingOptions {
             candidates: position_candidates(&data.times("B-spline")?, rotation_spacing_s)?,
+            tolerance: POSITION_TOLERANCE,
             ..Self::for_data(data)?
         })
     }
