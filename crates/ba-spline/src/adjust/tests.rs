@@ -898,3 +898,76 @@ fn bspline_with_motion_prior_has_checked_jacobians_and_solves_the_sparse_vehicle
         );
     }
 }
+
+#[test]
+fn spacing_candidates_are_multiples_up_to_the_span() {
+    let times: Vec<f64> = (0..25).map(|k| k as f64 * 0.1).collect();
+    let span = times[24] - times[0];
+    let c = spacing::default_candidates(&times).unwrap();
+    assert!((c[0] - 0.1).abs() < 1e-12 && (c[1] - 0.15).abs() < 1e-12);
+    assert!(c.windows(2).all(|w| w[1] > w[0]));
+    // The last candidate is the first that spans the 2.4 s.
+    assert!(*c.last().unwrap() >= span && c[c.len() - 2] < span);
+    let p = spacing::position_candidates(&times, 0.3).unwrap();
+    assert_eq!(p[0], 0.3);
+    assert!(
+        p.iter()
+            .zip(spacing::POSITION_MULTIPLES)
+            .all(|(x, m)| (x - m * 0.3).abs() < 1e-12)
+    );
+    assert!(*p.last().unwrap() >= span && p[p.len() - 2] < span);
+    assert!(spacing::default_candidates(&[1.0]).is_err());
+    assert!(spacing::position_candidates(&times, 0.0).is_err());
+    assert!(spacing::position_candidates(&[1.0], 0.3).is_err());
+}
+
+#[test]
+fn position_spacing_search_keeps_the_rotations_and_takes_the_best_held_out_rms() {
+    let (data, _) = vehicle(30, 150, false, 5);
+    let base = BuildOptions::new(Model::PerFrame);
+    let rotation_spacing = 0.3;
+    let mut options = SpacingOptions::for_positions(&data, rotation_spacing).unwrap();
+    options.folds = 2;
+    assert_eq!(options.tolerance, spacing::POSITION_TOLERANCE);
+    let choice =
+        choose_position_knot_spacing(&data, &base, &quiet_options(), &options, rotation_spacing)
+            .unwrap();
+    assert_eq!(choice.trials[0].knot_spacing_s, rotation_spacing);
+    let evaluated: Vec<&SpacingTrial> = choice
+        .trials
+        .iter()
+        .filter(|t| t.refused.is_none())
+        .collect();
+    assert!(evaluated.len() >= 3, "{:?}", choice.trials);
+    // The curve being chosen is the centres': their count falls with the spacing, while the
+    // pose parameters keep the 3 per control rotation of the fixed rotation spacing.
+    let span = data.times("B-spline").unwrap();
+    let span = span[span.len() - 1] - span[0];
+    for t in &evaluated {
+        let centres = crate::knots::controls_needed(0.0, span, t.knot_spacing_s).unwrap();
+        assert_eq!(t.controls, centres, "{t:?}");
+    }
+    let best = evaluated
+        .iter()
+        .map(|t| t.heldout_rms_px)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(choice.trials[choice.chosen].heldout_rms_px, best);
+
+    // The first search's rule: the largest spacing within the tolerance of its best.
+    let mut first = SpacingOptions::for_data(&data).unwrap();
+    first.folds = 2;
+    let c = choose_knot_spacing(&data, &base, &quiet_options(), &first).unwrap();
+    let best = c
+        .trials
+        .iter()
+        .filter(|t| t.refused.is_none())
+        .map(|t| t.heldout_rms_px)
+        .fold(f64::INFINITY, f64::min);
+    let chosen = &c.trials[c.chosen];
+    assert!(chosen.heldout_rms_px <= best * (1.0 + first.tolerance));
+    assert!(
+        c.trials[c.chosen + 1..]
+            .iter()
+            .all(|t| t.refused.is_some() || t.heldout_rms_px > best * (1.0 + first.tolerance))
+    );
+}
