@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use ba_core::io::bal;
-use ba_core::io::summary::{Robust, SolveSummary, SummaryFormat, Timings};
+use ba_core::io::summary::SolveSummary;
 use ba_core::solver::{
     self, Gauge, IterationSummary, LinearSolver, Loss, SolveOptions, SolveReport, Termination,
 };
@@ -185,31 +185,7 @@ fn print_summary(r: &SolveReport) {
 
 /// The `bacal.solve-summary/1` document, with `iterations_log` and the linear solver added.
 fn summary_json(r: &SolveReport, loss: Loss) -> Value {
-    let robust = r.robust.first();
-    let summary = SolveSummary {
-        format: SummaryFormat,
-        termination: r.termination.into(),
-        iterations: r.iterations as u64,
-        initial_cost: r.initial_cost,
-        final_cost: r.final_cost,
-        initial_rms_px: r.initial_rms,
-        final_rms_px: r.final_rms,
-        observations: r.observations as u64,
-        parameters: r.parameters as u64,
-        pose_parameters: r.pose_parameters as u64,
-        time_s: Timings {
-            total: r.time_s.total,
-            jacobians: r.time_s.jacobians,
-            schur: r.time_s.schur,
-            factorization: r.time_s.factorization,
-            back_substitution: r.time_s.back_substitution,
-        },
-        robust: Robust {
-            loss: loss.kind.name().to_string(),
-            scale: loss.scale,
-            downweighted: robust.map_or(0, |l| l.downweighted as u64),
-        },
-    };
+    let summary = SolveSummary::from_report(r, loss);
     let mut v = summary.to_value();
     if let Value::Object(m) = &mut v {
         m.insert("linear_solver".into(), json!(r.linear_solver.name()));

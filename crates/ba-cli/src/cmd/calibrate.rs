@@ -23,7 +23,7 @@ use ba_core::calib::{
 use ba_core::io::atomic::write_atomic;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations;
-use ba_core::io::summary::{Robust, SolveSummary, SummaryFormat, Timings};
+use ba_core::io::summary::{SolveSummary, Timings};
 use ba_core::solver::Loss;
 use serde_json::{Map, Value, json};
 
@@ -385,29 +385,17 @@ pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
     let r = &cal.report;
     let t = &cal.totals;
     let loss = cal.options.loss;
+    // Initial figures and timings over every stage of the staged solve; the RMS of the final
+    // model; the rest from the final stage's report.
     let summary = SolveSummary {
-        format: SummaryFormat,
-        termination: r.termination.into(),
-        iterations: r.iterations as u64,
         initial_cost: t.initial_cost,
-        final_cost: r.final_cost,
         initial_rms_px: t.initial_rms_px,
         final_rms_px: cal.rms_px,
-        observations: r.observations as u64,
-        parameters: r.parameters as u64,
-        pose_parameters: r.pose_parameters as u64,
         time_s: Timings {
             total: t.wall_s,
-            jacobians: t.time.jacobians,
-            schur: t.time.schur,
-            factorization: t.time.factorization,
-            back_substitution: t.time.back_substitution,
+            ..(&t.time).into()
         },
-        robust: Robust {
-            loss: loss.kind.name().to_string(),
-            scale: loss.scale,
-            downweighted: r.robust.first().map_or(0, |l| l.downweighted as u64),
-        },
+        ..SolveSummary::from_report(r, loss)
     };
     let d = &cal.data;
     let finite = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };

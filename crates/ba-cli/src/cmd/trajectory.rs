@@ -17,7 +17,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use ba_core::geometry::Pose;
-use ba_core::io::summary::{Robust, SolveSummary, SummaryFormat, Timings};
+use ba_core::io::summary::SolveSummary;
 use ba_core::solver::{
     self, Gauge, IterationSummary, LinearSolver, Loss, SolveOptions, Termination,
 };
@@ -350,30 +350,12 @@ fn frame_poses(data: &MovingCamera, a: &Adjusted) -> anyhow::Result<Vec<Option<P
 
 fn summary_value(data: &MovingCamera, a: &Adjusted, loss: Loss, model: &Model) -> Value {
     let r = &a.report;
-    let robust = r.robust.first();
+    // Reprojection figures over the image observations only (the prior's residuals excluded).
     let summary = SolveSummary {
-        format: SummaryFormat,
-        termination: r.termination.into(),
-        iterations: r.iterations as u64,
-        initial_cost: r.initial_cost,
-        final_cost: r.final_cost,
         initial_rms_px: a.initial_reprojection.rms_px,
         final_rms_px: a.reprojection.rms_px,
         observations: a.reprojection.count as u64,
-        parameters: r.parameters as u64,
-        pose_parameters: r.pose_parameters as u64,
-        time_s: Timings {
-            total: r.time_s.total,
-            jacobians: r.time_s.jacobians,
-            schur: r.time_s.schur,
-            factorization: r.time_s.factorization,
-            back_substitution: r.time_s.back_substitution,
-        },
-        robust: Robust {
-            loss: loss.kind.name().to_string(),
-            scale: loss.scale,
-            downweighted: robust.map_or(0, |l| l.downweighted as u64),
-        },
+        ..SolveSummary::from_report(r, loss)
     };
     let mut v = summary.to_value();
     if let Value::Object(m) = &mut v {

@@ -83,6 +83,18 @@ pub struct Timings {
     pub back_substitution: f64,
 }
 
+impl From<&crate::solver::PhaseTimes> for Timings {
+    fn from(t: &crate::solver::PhaseTimes) -> Self {
+        Timings {
+            total: t.total,
+            jacobians: t.jacobians,
+            schur: t.schur,
+            factorization: t.factorization,
+            back_substitution: t.back_substitution,
+        }
+    }
+}
+
 /// The robust loss in force.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Robust {
@@ -124,6 +136,31 @@ pub struct SolveSummary {
 }
 
 impl SolveSummary {
+    /// The summary of one engine solve with the robust loss `loss` (the number of
+    /// down-weighted observations is that of the first robust group). Commands whose
+    /// reprojection figures differ from the engine's (e.g. over the image observations only)
+    /// override those fields with struct update syntax.
+    pub fn from_report(r: &crate::solver::SolveReport, loss: crate::solver::Loss) -> Self {
+        SolveSummary {
+            format: SummaryFormat,
+            termination: r.termination.into(),
+            iterations: r.iterations as u64,
+            initial_cost: r.initial_cost,
+            final_cost: r.final_cost,
+            initial_rms_px: r.initial_rms,
+            final_rms_px: r.final_rms,
+            observations: r.observations as u64,
+            parameters: r.parameters as u64,
+            pose_parameters: r.pose_parameters as u64,
+            time_s: (&r.time_s).into(),
+            robust: Robust {
+                loss: loss.kind.name().to_string(),
+                scale: loss.scale,
+                downweighted: r.robust.first().map_or(0, |l| l.downweighted as u64),
+            },
+        }
+    }
+
     /// The summary as a JSON value.
     pub fn to_value(&self) -> Value {
         // Serialising plain numbers, strings and structs into a Value cannot fail.
