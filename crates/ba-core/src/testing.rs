@@ -53,6 +53,22 @@ pub fn numeric_jacobian_dyn(
     jac
 }
 
+/// [`numeric_jacobian_dyn`] at step `h` and the entrywise spread `|J_h − J_2h|` against the
+/// same differences at twice the step (`δ ↦ f(2δ)` at step `h`, halved). The rounding error
+/// of the step-`h` quotient is about twice that of step `2h` and its truncation error a
+/// quarter, so the spread bounds the quotient's own error where rounding inside `f` (large
+/// intermediate values, long products) exceeds the `ε·|f|/h` of the module doc. A wrong
+/// analytic entry differs from both quotients alike and stays visible above it.
+pub fn numeric_jacobian_dyn_with_spread(
+    f: impl Fn(&DVector<f64>) -> DVector<f64>,
+    x: &DVector<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let numeric = numeric_jacobian_dyn(&f, x);
+    let numeric_2h = numeric_jacobian_dyn(|d: &DVector<f64>| f(&(x + (d - x) * 2.0)), x) / 2.0;
+    let spread = (&numeric - numeric_2h).abs();
+    (numeric, spread)
+}
+
 /// Largest violation of `|a − n| ≤ abs + rel · max(|a|, |n|)` over the entries, as
 /// `(row, col, analytic, numeric)`, or `None` when every entry passes.
 pub fn worst_jacobian_entry(

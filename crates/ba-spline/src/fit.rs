@@ -209,13 +209,6 @@ pub fn fit_on_split_knots(
     let prior = (prior_weight > 0.0).then_some((prior_weight, start_rotations.as_slice()));
     let rotation_iterations = fit_rotations(&samples, &mut rotations, prior)?;
 
-    let trajectory = BSplineTrajectory::split(
-        *rotation_knots,
-        rotations.clone(),
-        *position_knots,
-        centres.clone(),
-    )?;
-
     let (mut sum_r, mut max_r, mut sum_p, mut max_p) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
     for s in &samples {
         let q = crate::so3::evaluate(&array4(&rotations, s.ir), s.ur);
@@ -228,6 +221,8 @@ pub fn fit_on_split_knots(
         max_p = max_p.max(ep);
     }
     let m = samples.len() as f64;
+    let trajectory =
+        BSplineTrajectory::split(*rotation_knots, rotations, *position_knots, centres)?;
     let report = FitReport {
         frames: samples.len(),
         controls: rotation_knots.n_controls(),

@@ -320,8 +320,13 @@ impl BSplineTrajectory {
     ) -> ([UnitQuaternion<f64>; 4], [Vector3<f64>; 4]) {
         (
             std::array::from_fn(|m| self.rotations[i + m]),
-            std::array::from_fn(|m| self.centres[j + m]),
+            self.segment_centres(j),
         )
+    }
+
+    /// The control centres `j..j+4` of position segment `j`.
+    fn segment_centres(&self, j: usize) -> [Vector3<f64>; 4] {
+        std::array::from_fn(|m| self.centres[j + m])
     }
 
     /// The `body_from_world` pose at `t_s`. Errors outside [`BSplineTrajectory::time_range`].
@@ -339,13 +344,13 @@ impl BSplineTrajectory {
     /// The body's centre in the world frame at `t_s`, `c(t)`.
     pub fn position(&self, t_s: f64) -> Result<Vector3<f64>> {
         let (_, (j, u)) = self.segments(t_s)?;
-        Ok(crate::r3::evaluate(&self.segment_controls(0, j).1, u))
+        Ok(crate::r3::evaluate(&self.segment_centres(j), u))
     }
 
     /// The body's velocity in the world frame at `t_s`, `dc/dt` (length units per second).
     pub fn velocity(&self, t_s: f64) -> Result<Vector3<f64>> {
         let (_, (j, u)) = self.segments(t_s)?;
-        Ok(crate::r3::derivative(&self.segment_controls(0, j).1, u) / self.position_knots.dt())
+        Ok(crate::r3::derivative(&self.segment_centres(j), u) / self.position_knots.dt())
     }
 
     /// The `body_from_world` pose at `t_s` and the derivatives of its tangent `[ω, v]` with

@@ -62,28 +62,23 @@ fn parse_spacing(s: &str) -> Result<KnotSpacing, String> {
     }
 }
 
-/// `--position-knot-spacing`: seconds, `auto` or `same`.
+/// `--position-knot-spacing`: `same` or a [`KnotSpacing`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PositionSpacing {
-    /// Chosen by held-out frames, at multiples of the rotation spacing.
-    Auto,
     /// The rotation spacing.
     Same,
-    /// Fixed, seconds.
-    Seconds(f64),
+    /// Its own: seconds, or `auto` (chosen by held-out frames at multiples of the rotation
+    /// spacing).
+    Own(KnotSpacing),
 }
 
 fn parse_position_spacing(s: &str) -> Result<PositionSpacing, String> {
-    match s {
-        "auto" => Ok(PositionSpacing::Auto),
-        "same" => Ok(PositionSpacing::Same),
-        _ => match s.parse::<f64>() {
-            Ok(x) if x.is_finite() && x > 0.0 => Ok(PositionSpacing::Seconds(x)),
-            _ => Err(format!(
-                "`{s}` is not `auto`, `same` or a number of seconds > 0"
-            )),
-        },
+    if s == "same" {
+        return Ok(PositionSpacing::Same);
     }
+    parse_spacing(s)
+        .map(PositionSpacing::Own)
+        .map_err(|_| format!("`{s}` is not `auto`, `same` or a number of seconds > 0"))
 }
 
 fn parse_motion_prior(s: &str) -> Result<MotionPrior, String> {
@@ -460,13 +455,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
     let position = t.position_knot_spacing.unwrap_or(match t.knot_spacing {
-        KnotSpacing::Auto => PositionSpacing::Auto,
+        KnotSpacing::Auto => PositionSpacing::Own(KnotSpacing::Auto),
         KnotSpacing::Seconds(_) => PositionSpacing::Same,
     });
     let position_spacing_s = match (needs_spline, position) {
         (false, _) | (true, PositionSpacing::Same) => spacing_s,
-        (true, PositionSpacing::Seconds(s)) => s,
-        (true, PositionSpacing::Auto) => {
+        (true, PositionSpacing::Own(KnotSpacing::Seconds(s))) => s,
+        (true, PositionSpacing::Own(KnotSpacing::Auto)) => {
             let spacing = SpacingOptions::for_positions(data, spacing_s).map_err(classify)?;
             let choice = choose_position_knot_spacing(data, &base, &options, &spacing, spacing_s)
                 .map_err(classify)?;

@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Matrix3x6, Vector2, Vector3};
 use crate::camera::CameraModel;
 use crate::geometry::Pose;
 use crate::geometry::skew::skew;
-use crate::solver::Residual;
+use crate::solver::{Residual, write_row_major};
 
 /// Reprojection of one target point by a camera of model `C` (`N` intrinsics).
 #[derive(Debug, Clone, Copy)]
@@ -114,14 +114,6 @@ where
             }
         }
         true
-    }
-}
-
-fn write_row_major(m: &nalgebra::Matrix2x6<f64>, out: &mut [f64]) {
-    for r in 0..2 {
-        for c in 0..6 {
-            out[r * 6 + c] = m[(r, c)];
-        }
     }
 }
 

@@ -20,10 +20,10 @@
 //! Every update and composition renormalises the quaternion, so a pose stays exactly unit
 //! (to a few ulp) under any number of steps.
 
-use super::quaternion::{quat_from_wxyz, quat_to_wxyz};
+use super::quaternion::{quat_from_block, quat_from_wxyz, quat_to_wxyz};
 use super::{skew::skew, so3};
 use crate::{Error, Result};
-use nalgebra::{Matrix3, Matrix3x6, Quaternion, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix3x6, UnitQuaternion, Vector3, Vector6};
 use std::fmt;
 use std::ops::Mul;
 
@@ -143,10 +143,7 @@ impl Pose {
     /// quaternion is renormalised against rounding). Use [`Pose::from_slice`] for input.
     #[inline]
     pub fn from_block(v: &[f64]) -> Pose {
-        Pose::new(
-            UnitQuaternion::new_normalize(Quaternion::new(v[0], v[1], v[2], v[3])),
-            Vector3::new(v[4], v[5], v[6]),
-        )
+        Pose::new(quat_from_block(v), Vector3::new(v[4], v[5], v[6]))
     }
 
     /// Reads `[qw, qx, qy, qz, tx, ty, tz]`; the quaternion is checked and renormalised as

@@ -55,6 +55,14 @@ pub fn quat_from_wxyz(wxyz: &[f64]) -> Result<UnitQuaternion<f64>> {
     Ok(UnitQuaternion::new_unchecked(q / norm))
 }
 
+/// The rotation of an engine block `[qw, qx, qy, qz, …]` (a rotation or pose block), for
+/// residuals on the hot path: no validation (the manifold keeps `|q| = 1`; renormalised
+/// against rounding). Use [`quat_from_wxyz`] for input.
+#[inline]
+pub fn quat_from_block(v: &[f64]) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]))
+}
+
 /// The quaternion as written in files: `[w, x, y, z]`.
 #[inline]
 pub fn quat_to_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {

@@ -15,7 +15,7 @@ use super::evaluate::evaluate;
 use super::loss::Loss;
 use super::problem::{BlockId, MAX_BLOCKS_PER_RESIDUAL, Problem, ResidualId};
 use super::structure::{Role, Structure};
-use crate::testing::{numeric_jacobian_dyn, worst_jacobian_entry};
+use crate::testing::{numeric_jacobian_dyn_with_spread, worst_jacobian_entry};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 
@@ -158,13 +158,11 @@ pub fn jacobian_with(problem: &Problem, rel: f64, abs: f64) -> Result<JacobianCh
             }
             m
         };
-        let numeric = numeric_jacobian_dyn(f, &DVector::zeros(k));
-        // The same differences with twice the step (δ ↦ f(2δ) at step h, halved): where the
-        // two disagree, rounding inside the residual (e.g. world coordinates far larger than
-        // the residuals) is above the bound below; a wrong analytic Jacobian differs from
-        // both by the same amount and is still caught.
-        let numeric_2h =
-            numeric_jacobian_dyn(|d: &DVector<f64>| f(&(d * 2.0)), &DVector::zeros(k)) / 2.0;
+        // The spread against twice the step: where the two disagree, rounding inside the
+        // residual (e.g. world coordinates far larger than the residuals) is above the bound
+        // below; a wrong analytic Jacobian differs from both by the same amount and is still
+        // caught.
+        let (numeric, spread) = numeric_jacobian_dyn_with_spread(f, &DVector::zeros(k));
         out.entries += rows * k;
         for (a, nv) in analytic.iter().zip(numeric.iter()) {
             let e = (a - nv).abs();
@@ -178,9 +176,8 @@ pub fn jacobian_with(problem: &Problem, rel: f64, abs: f64) -> Result<JacobianCh
         let mut scaled_a = analytic.clone();
         let mut scaled_n = numeric.clone();
         for j in 0..k {
-            // Rounding error of the step-h differences, ≈ 2× that of step 2h, so the spread of
-            // the two estimates bounds it (with margin 4).
-            let spread = (numeric.column(j) - numeric_2h.column(j)).amax();
+            // The spread bounds the step-h differences' own error (with margin 4).
+            let spread = spread.column(j).amax();
             let m = analytic
                 .column(j)
                 .amax()

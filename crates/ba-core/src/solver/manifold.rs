@@ -14,7 +14,7 @@
 //! `[q, t, f, k1, k2]`, tangent `[ω, v, f, k1, k2]`), so the reduced camera system has one
 //! 9 × 9 block per camera instead of four smaller ones.
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// How a block's ambient values move along its tangent vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,7 +57,7 @@ impl Manifold {
                 }
             }
             Manifold::Pose => {
-                let q = UnitQuaternion::new_normalize(Quaternion::new(x[0], x[1], x[2], x[3]));
+                let q = crate::geometry::quaternion::quat_from_block(x);
                 let dq = exp_so3(&Vector3::new(delta[0], delta[1], delta[2]));
                 let t = Vector3::new(x[4], x[5], x[6]);
                 let q_new = dq * q;
@@ -74,7 +74,7 @@ impl Manifold {
                 }
             }
             Manifold::Rotation => {
-                let q = UnitQuaternion::new_normalize(Quaternion::new(x[0], x[1], x[2], x[3]));
+                let q = crate::geometry::quaternion::quat_from_block(x);
                 let q_new = exp_so3(&Vector3::new(delta[0], delta[1], delta[2])) * q;
                 out[0] = q_new.w;
                 out[1] = q_new.i;

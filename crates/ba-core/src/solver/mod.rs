@@ -56,7 +56,7 @@ pub use loss::{Loss, LossKind};
 pub use manifold::Manifold;
 pub use options::{Elimination, Gauge, LinearSolver, SolveOptions, Strategy};
 pub use problem::{BlockId, BlockKind, Problem, ResidualId, ResidualOptions};
-pub use residual::Residual;
+pub use residual::{Residual, write_row_major};
 pub use summary::{IterationSummary, PhaseTimes, RobustSummary, SolveReport, Termination};
 
 /// The seeded generator of the engine's internal random vectors (rank check).

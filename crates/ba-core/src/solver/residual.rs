@@ -11,6 +11,18 @@
 //! coordinates. A `None` slot asks for no Jacobian (the block is constant or only the value is
 //! needed); the residual must not compute it.
 
+use nalgebra::SMatrix;
+
+/// Writes an `R × C` Jacobian into a residual's row-major slot (`out[r·C + c]`).
+#[inline]
+pub fn write_row_major<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>, out: &mut [f64]) {
+    for r in 0..R {
+        for c in 0..C {
+            out[r * C + c] = m[(r, c)];
+        }
+    }
+}
+
 /// A residual block's function: `r(x_1, …, x_k)` and its tangent Jacobians.
 pub trait Residual: Send + Sync {
     /// Number of rows of the residual.

@@ -35,11 +35,11 @@
 //! asked for.
 
 use ba_core::geometry::so3;
-use ba_core::solver::Residual;
+use ba_core::solver::{Residual, write_row_major};
 use ba_core::{Error, Result};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use super::residuals::rotation_from_block;
+use ba_core::geometry::quaternion::quat_from_block;
 
 /// The standard deviations of the motion prior.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,7 +102,7 @@ impl Residual for AngularAccelerationPrior {
         residual: &mut [f64],
         jacobians: &mut [Option<&mut [f64]>],
     ) -> bool {
-        let q: [UnitQuaternion<f64>; 3] = std::array::from_fn(|j| rotation_from_block(params[j]));
+        let q: [UnitQuaternion<f64>; 3] = std::array::from_fn(|j| quat_from_block(params[j]));
         let d0 = so3::log(&(q[1] * q[0].inverse()));
         let d1 = so3::log(&(q[2] * q[1].inverse()));
         let scale = 1.0 / (self.knot_spacing_s * self.knot_spacing_s * self.sigma);
@@ -117,7 +117,7 @@ impl Residual for AngularAccelerationPrior {
         ];
         for (j, jac) in jacobians.iter_mut().enumerate() {
             if let Some(jac) = jac.as_deref_mut() {
-                write_3x3(&drot[j], jac);
+                write_row_major(&drot[j], jac);
             }
         }
         true
@@ -152,18 +152,9 @@ impl Residual for LinearAccelerationPrior {
         let w = [1.0, -2.0, 1.0];
         for (j, jac) in jacobians.iter_mut().enumerate() {
             if let Some(jac) = jac.as_deref_mut() {
-                write_3x3(&(Matrix3::identity() * (w[j] * scale)), jac);
+                write_row_major(&(Matrix3::identity() * (w[j] * scale)), jac);
             }
         }
         true
-    }
-}
-
-/// Writes a 3 × 3 matrix row-major.
-fn write_3x3(m: &Matrix3<f64>, out: &mut [f64]) {
-    for row in 0..3 {
-        for col in 0..3 {
-            out[row * 3 + col] = m[(row, col)];
-        }
     }
 }

@@ -28,8 +28,9 @@
 
 use ba_core::camera::Camera;
 use ba_core::geometry::Pose;
-use ba_core::solver::Residual;
-use nalgebra::{Matrix2x6, Quaternion, SMatrix, UnitQuaternion, Vector2, Vector3};
+use ba_core::geometry::quaternion::quat_from_block;
+use ba_core::solver::{Residual, write_row_major};
+use nalgebra::{Matrix2x6, UnitQuaternion, Vector2, Vector3};
 
 use crate::natural_trajectory::pose_from_params_with_jacobian;
 use crate::trajectory::{segment_pose, segment_pose_with_jacobians};
@@ -75,15 +76,6 @@ fn project(
         duv_dpose: duv_dp * dpc_ddelta,
         duv_dpw: duv_dp * dpc_dpw,
     })
-}
-
-/// Writes a 2 × C matrix row-major into `out`.
-fn write_row_major<const C: usize>(m: &SMatrix<f64, 2, C>, out: &mut [f64]) {
-    for r in 0..2 {
-        for c in 0..C {
-            out[r * C + c] = m[(r, c)];
-        }
-    }
 }
 
 fn write_residual(p: &Projected, residual: &mut [f64]) {
@@ -150,11 +142,6 @@ pub struct BSplineReprojection {
     pub u_pos: f64,
 }
 
-/// A unit quaternion from a rotation block `[qw, qx, qy, qz]`.
-pub fn rotation_from_block(v: &[f64]) -> UnitQuaternion<f64> {
-    UnitQuaternion::new_normalize(Quaternion::new(v[0], v[1], v[2], v[3]))
-}
-
 impl Residual for BSplineReprojection {
     fn dim(&self) -> usize {
         2
@@ -167,7 +154,7 @@ impl Residual for BSplineReprojection {
         jacobians: &mut [Option<&mut [f64]>],
     ) -> bool {
         let rotations: [UnitQuaternion<f64>; 4] =
-            std::array::from_fn(|m| rotation_from_block(params[m]));
+            std::array::from_fn(|m| quat_from_block(params[m]));
         let centres: [Vector3<f64>; 4] = std::array::from_fn(|m| {
             let c = params[4 + m];
             Vector3::new(c[0], c[1], c[2])

@@ -2,13 +2,13 @@
 //! time, and reprojection errors.
 
 use ba_core::camera::Camera;
+use ba_core::geometry::quaternion::quat_from_block;
 use ba_core::geometry::{Pose, so3};
 use ba_core::{Error, Result};
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use super::build::{PoseBlocks, TrajectoryProblem};
 use super::data::MovingCamera;
-use super::residuals::rotation_from_block;
 use crate::natural_trajectory::NaturalSplineTrajectory;
 use crate::trajectory::BSplineTrajectory;
 
@@ -41,13 +41,6 @@ pub struct Solution {
     pub points: Vec<Option<Vector3<f64>>>,
 }
 
-fn pose_from(values: &[f64]) -> Pose {
-    Pose::new(
-        UnitQuaternion::new_normalize(Quaternion::new(values[0], values[1], values[2], values[3])),
-        Vector3::new(values[4], values[5], values[6]),
-    )
-}
-
 impl TrajectoryProblem {
     /// The problem's current values as a [`Solution`].
     pub fn solution(&self) -> Result<Solution> {
@@ -65,7 +58,7 @@ impl TrajectoryProblem {
             PoseBlocks::PerFrame(blocks) => Trajectory::PerFrame(
                 blocks
                     .iter()
-                    .map(|b| b.map(|b| p.values(b).map(pose_from)).transpose())
+                    .map(|b| b.map(|b| p.values(b).map(Pose::from_block)).transpose())
                     .collect::<Result<Vec<_>>>()?,
             ),
             PoseBlocks::BSpline {
@@ -76,7 +69,7 @@ impl TrajectoryProblem {
             } => {
                 let rotations = rotations
                     .iter()
-                    .map(|b| p.values(*b).map(rotation_from_block))
+                    .map(|b| p.values(*b).map(quat_from_block))
                     .collect::<Result<Vec<_>>>()?;
                 let centres = centres
                     .iter()

@@ -139,16 +139,21 @@ pub fn default_candidates(times: &[f64]) -> Result<Vec<f64>> {
     let mut gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
     gaps.sort_by(f64::total_cmp);
     let median = gaps[gaps.len() / 2];
+    Ok(multiples_up_to_span(times, median, &CANDIDATE_MULTIPLES))
+}
+
+/// `multiples × base`, up to and including the first that reaches the span of `times`
+/// (sorted, at least 2).
+fn multiples_up_to_span(times: &[f64], base: f64, multiples: &[f64]) -> Vec<f64> {
     let span = times[times.len() - 1] - times[0];
     let mut out = Vec::new();
-    for m in CANDIDATE_MULTIPLES {
-        let dt = m * median;
-        out.push(dt);
-        if dt >= span {
+    for m in multiples {
+        out.push(m * base);
+        if m * base >= span {
             break;
         }
     }
-    Ok(out)
+    out
 }
 
 /// [`POSITION_MULTIPLES`] of `rotation_spacing_s`, stopping after the first that spans
@@ -161,16 +166,11 @@ pub fn position_candidates(times: &[f64], rotation_spacing_s: f64) -> Result<Vec
             times.len()
         )));
     }
-    let span = times[times.len() - 1] - times[0];
-    let mut out = Vec::new();
-    for m in POSITION_MULTIPLES {
-        let dt = m * rotation_spacing_s;
-        out.push(dt);
-        if dt >= span {
-            break;
-        }
-    }
-    Ok(out)
+    Ok(multiples_up_to_span(
+        times,
+        rotation_spacing_s,
+        &POSITION_MULTIPLES,
+    ))
 }
 
 impl SpacingOptions {

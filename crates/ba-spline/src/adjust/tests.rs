@@ -6,7 +6,9 @@ use ba_core::camera::Camera;
 use ba_core::geometry::{Pose, so3};
 use ba_core::sim::{self, Preset, SimOptions, VehicleOptions};
 use ba_core::solver::{Manifold, Residual, SolveOptions};
-use ba_core::testing::{assert_dyn_jacobian_close, numeric_jacobian_dyn, rng};
+use ba_core::testing::{
+    assert_dyn_jacobian_close, numeric_jacobian_dyn, numeric_jacobian_dyn_with_spread, rng,
+};
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -151,15 +153,12 @@ fn check_residual_scaled(
             moved[b] = plus(*m, &params[b], &delta);
             evaluate(res, &moved).unwrap()
         };
-        let zero = DVector::zeros(tangent[b]);
-        let numeric = numeric_jacobian_dyn(f, &zero);
-        // The same quotient with twice the step (`g(δ) = f(2δ)`): the spread of the two bounds
-        // the rounding noise of the differences (about 1e-9 of the output scale with the
-        // default step, more through the spline's product of exponentials), which a block
-        // whose entries are all small (a control weighing ~1e-6 at u → 1) would otherwise
-        // fail on. A wrong entry differs by far more than the spread.
-        let numeric_2h = numeric_jacobian_dyn(|d| f(&(d * 2.0)), &zero) / 2.0;
-        let noise = (&numeric - &numeric_2h).amax() / out;
+        // The spread against twice the step bounds the differences' rounding noise (about
+        // 1e-9 of the output scale with the default step, more through the spline's product
+        // of exponentials), which a block whose entries are all small (a control weighing
+        // ~1e-6 at u → 1) would otherwise fail on. A wrong entry differs by far more.
+        let (numeric, spread) = numeric_jacobian_dyn_with_spread(f, &DVector::zeros(tangent[b]));
+        let noise = spread.amax() / out;
         assert_dyn_jacobian_close(
             &(analytic / out),
             &(numeric / out),

@@ -16,6 +16,8 @@ use ba_core::io::json::{number, numbers, to_pretty_string};
 use ba_core::io::points::{PointCloud, ReconstructedPoint, write_file as write_points_file};
 use ba_core::io::pose;
 use ba_spline::adjust::{Adjusted, MovingCamera, Trajectory};
+use ba_spline::knots::UniformKnots;
+use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::{Map, Value, json};
 
 use super::input::Loaded;
@@ -102,6 +104,29 @@ pub fn write_tum(path: &Path, poses: &[TimedPose], model: &str) -> anyhow::Resul
     Ok(())
 }
 
+/// `[{"time": t_k, key: value(item_k)}]` for controls on `knots`, `t_k` the time of control
+/// `k`'s largest weight; `name k` in error messages.
+fn timed_controls<T>(
+    knots: &UniformKnots,
+    items: &[T],
+    name: &str,
+    key: &str,
+    value: impl Fn(&T, &dyn Fn() -> String) -> anyhow::Result<Value>,
+) -> anyhow::Result<Value> {
+    let list = items
+        .iter()
+        .enumerate()
+        .map(|(k, item)| {
+            let what = || format!("{name} {k}");
+            let mut entry = Map::new();
+            entry.insert("time".into(), number(knots.control_time(k), &what)?);
+            entry.insert(key.into(), value(item, &what)?);
+            Ok(Value::Object(entry))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(Value::Array(list))
+}
+
 fn pose_value(p: &Pose, what: &dyn Fn() -> String) -> anyhow::Result<Value> {
     Ok(pose::write(p, what)?)
 }
@@ -152,45 +177,18 @@ pub fn trajectory_value(
                 number(pk.t0(), &|| "position t0".into())?,
             );
             if let Some(controls) = s.controls() {
-                let controls = controls
-                    .iter()
-                    .enumerate()
-                    .map(|(k, c)| {
-                        let what = || format!("control {k}");
-                        Ok(json!({
-                            "time": number(rk.control_time(k), &what)?,
-                            "cam_from_world": pose_value(c, &what)?,
-                        }))
-                    })
-                    .collect::<anyhow::Result<Vec<_>>>()?;
-                root.insert("controls".into(), Value::Array(controls));
+                let list = timed_controls(rk, &controls, "control", "cam_from_world", pose_value)?;
+                root.insert("controls".into(), list);
             }
-            let rotations = s
-                .rotations()
-                .iter()
-                .enumerate()
-                .map(|(k, q)| {
-                    let what = || format!("control rotation {k}");
-                    Ok(json!({
-                        "time": number(rk.control_time(k), &what)?,
-                        "rotation": numbers(&[q.w, q.i, q.j, q.k], &what)?,
-                    }))
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            root.insert("rotation_controls".into(), Value::Array(rotations));
-            let centres = s
-                .centres()
-                .iter()
-                .enumerate()
-                .map(|(k, c)| {
-                    let what = || format!("control centre {k}");
-                    Ok(json!({
-                        "time": number(pk.control_time(k), &what)?,
-                        "centre": numbers(c.as_slice(), &what)?,
-                    }))
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            root.insert("position_controls".into(), Value::Array(centres));
+            let rotation = |q: &UnitQuaternion<f64>, what: &dyn Fn() -> String| {
+                Ok(numbers(&[q.w, q.i, q.j, q.k], what)?)
+            };
+            let list = timed_controls(rk, s.rotations(), "control rotation", "rotation", rotation)?;
+            root.insert("rotation_controls".into(), list);
+            let centre =
+                |c: &Vector3<f64>, what: &dyn Fn() -> String| Ok(numbers(c.as_slice(), what)?);
+            let list = timed_controls(pk, s.centres(), "control centre", "centre", centre)?;
+            root.insert("position_controls".into(), list);
         }
         Trajectory::NaturalSpline { spline, t0_s, dt_s } => {
             root.insert("t0".into(), number(*t0_s, &|| "t0".into())?);
