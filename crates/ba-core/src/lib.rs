@@ -10,6 +10,7 @@
 pub mod calib;
 pub mod camera;
 pub mod conventions;
+pub mod detect;
 pub mod error;
 pub mod geometry;
 pub mod init;

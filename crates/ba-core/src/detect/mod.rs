@@ -1,0 +1,53 @@
+//! Target detection in images: chessboards and AprilGrids.
+//!
+//! A detector reads a [`GrayImage`] and returns the target's points it found, each with its id
+//! in the target's numbering and a sub-pixel position in the pixel convention of
+//! [`crate::conventions`] (`(0, 0)` is the centre of the top-left pixel).
+//!
+//! ```text
+//! chessboard  rows × cols inner corners, id = r·cols + c  (see chessboard/ for the rule that
+//!             fixes r and c in every view)
+//! aprilgrid   Kalibr's grid of 36h11 tags (see aprilgrid.rs)
+//! ```
+
+pub mod chessboard;
+
+pub use chessboard::{ChessboardOptions, find_chessboard};
+
+/// A grey image as the detectors read it: `f32` grey levels on a 0–255 scale (16-bit images
+/// are scaled by 255/65535, colour is converted to luma), pixel `(u, v)` at column `u`, row `v`.
+pub type GrayImage = image::ImageBuffer<image::Luma<f32>, Vec<f32>>;
+
+/// One target point found in an image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectedPoint {
+    /// Id in the target's numbering (chessboard: `r·cols + c`).
+    pub id: usize,
+    /// Sub-pixel position `[u, v]` in pixels.
+    pub uv: [f64; 2],
+    /// Quality of the sub-pixel fit: the estimated standard deviation of the position, in
+    /// pixels (from the fit's residuals and its normal matrix). Smaller is better.
+    pub sigma_px: f64,
+}
+
+/// Why a detector found no target in an image.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NotFound {
+    /// No candidate structure of the target was found at all.
+    #[error("no {target} found: {reason}")]
+    NoTarget {
+        /// What was looked for, e.g. `9×6 chessboard`.
+        target: String,
+        /// Why, in a few words (e.g. `only 31 of 54 corners`).
+        reason: String,
+    },
+    /// A board was found but its numbering is not certain (partial chessboard, ambiguity).
+    #[error("{target} found but rejected: {reason}")]
+    Rejected {
+        /// What was looked for.
+        target: String,
+        /// Why it was rejected.
+        reason: String,
+    },
+}
