@@ -10,8 +10,10 @@
 //! aprilgrid   Kalibr's grid of 36h11 tags (see aprilgrid.rs)
 //! ```
 
+pub mod aprilgrid;
 pub mod chessboard;
 
+pub use aprilgrid::{AprilGrid, find_aprilgrid};
 pub use chessboard::{ChessboardOptions, find_chessboard};
 
 /// A grey image as the detectors read it: `f32` grey levels on a 0–255 scale (16-bit images
