@@ -188,8 +188,9 @@ pub fn write_back(problem: &Problem, blocks: &BalBlocks, bal: &mut BalProblem) -
 mod tests {
     use super::*;
     use crate::io::bal::BalObservation;
+    use crate::solver::lm::{Kernels, solve_with_kernels};
+    use crate::solver::structure::Shape;
     use crate::solver::structure::Structure;
-    use crate::solver::uniform::{GENERIC_ONLY, IMPLICIT_PCG, Shape};
     use crate::solver::{Gauge, LinearSolver, SolveOptions};
     use crate::testing::rng;
     use rand::Rng;
@@ -323,6 +324,14 @@ mod tests {
     }
 
     fn solve_bal(bal: &BalProblem, solver: LinearSolver) -> crate::solver::SolveReport {
+        solve_bal_with(bal, solver, Kernels::default())
+    }
+
+    fn solve_bal_with(
+        bal: &BalProblem,
+        solver: LinearSolver,
+        kernels: Kernels,
+    ) -> crate::solver::SolveReport {
         let (mut p, _) = problem(bal, Loss::TRIVIAL).unwrap();
         let options = SolveOptions {
             linear_solver: solver,
@@ -331,7 +340,7 @@ mod tests {
             pcg_tolerance: 1e-10,
             ..Default::default()
         };
-        crate::solver::solve(&mut p, &options, |_| {}).unwrap()
+        solve_with_kernels(&mut p, &options, kernels, |_| {}).unwrap()
     }
 
     #[test]
@@ -360,9 +369,14 @@ mod tests {
             LinearSolver::Iterative,
         ] {
             let fast = solve_bal(&bal, solver);
-            GENERIC_ONLY.with(|g| g.set(true));
-            let generic = solve_bal(&bal, solver);
-            GENERIC_ONLY.with(|g| g.set(false));
+            let generic = solve_bal_with(
+                &bal,
+                solver,
+                Kernels {
+                    fixed_size: false,
+                    ..Kernels::default()
+                },
+            );
             // PCG on the gauge-free system amplifies rounding differences, so its iterates
             // agree only to ~1e-8; the direct solvers agree iteration by iteration.
             let rel = |a: f64, b: f64| ((a - b) / b).abs();
@@ -397,9 +411,14 @@ mod tests {
         let dense = solve_bal(&bal, LinearSolver::Dense);
         let sparse = solve_bal(&bal, LinearSolver::Sparse);
         let pcg = solve_bal(&bal, LinearSolver::Iterative);
-        IMPLICIT_PCG.with(|g| g.set(true));
-        let implicit = solve_bal(&bal, LinearSolver::Iterative);
-        IMPLICIT_PCG.with(|g| g.set(false));
+        let implicit = solve_bal_with(
+            &bal,
+            LinearSolver::Iterative,
+            Kernels {
+                implicit_pcg: true,
+                ..Kernels::default()
+            },
+        );
         for r in [&sparse, &pcg, &implicit] {
             assert!(
                 ((r.final_cost - dense.final_cost) / dense.final_cost).abs() < 1e-8,

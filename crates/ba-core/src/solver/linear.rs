@@ -8,9 +8,10 @@
 // Index loops over small dense blocks read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-use super::schur::{System, apply_s};
+use super::schur::apply_s;
 use super::small::spd_inverse;
 use super::structure::Structure;
+use super::system::System;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{
     LltParams, LltRegularization, cholesky_in_place, cholesky_in_place_scratch,

@@ -19,11 +19,10 @@ use super::linear::{Direct, block_jacobi, dot, pcg};
 use super::options::{Gauge, LinearSolver, SolveOptions, Strategy};
 use super::problem::Problem;
 use super::rank;
-use super::schur::{
-    Damping, System, back_substitute, build, damp_eliminated, eliminated_blocks, jacobian_step_sq,
-};
+use super::schur::{back_substitute, build, damp_eliminated, eliminated_blocks, jacobian_step_sq};
 use super::structure::{Role, Structure, eliminated_kind};
 use super::summary::{IterationSummary, PhaseTimes, RobustSummary, SolveReport, Termination};
+use super::system::{Damping, System};
 use crate::{Error, Result};
 use std::time::Instant;
 
@@ -44,8 +43,9 @@ where
         .num_threads(threads)
         .build()
         .map_err(|e| Error::Invalid(format!("cannot start {threads} worker threads: {e}")))?;
-    let hooks = super::uniform::hooks();
-    pool.install(|| run(problem, options, threads, hooks, &mut progress))
+    pool.install(|| {
+        Minimizer::new(problem, options, threads, Kernels::default(), &mut progress)?.run()
+    })
 }
 
 /// `threads`, or all cores for 0.
@@ -102,277 +102,446 @@ fn reduced_dim(problem: &Problem, elim: Option<super::BlockKind>) -> usize {
         .sum()
 }
 
+/// Which kernels a solve may use. Every choice gives the same minimiser up to rounding;
+/// outside the engine's own tests it is always [`Kernels::default`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Kernels {
+    /// The fixed-size kernels of [`super::uniform`] when the structure qualifies (else the
+    /// generic loops only).
+    pub fixed_size: bool,
+    /// PCG multiplies by the implicit form even when the explicit `S` would fit.
+    pub implicit_pcg: bool,
+}
+
+impl Default for Kernels {
+    fn default() -> Self {
+        Kernels {
+            fixed_size: true,
+            implicit_pcg: false,
+        }
+    }
+}
+
+/// [`solve`] with a choice of kernels (the engine's tests compare them).
+#[cfg(test)]
+pub(crate) fn solve_with_kernels<F>(
+    problem: &mut Problem,
+    options: &SolveOptions,
+    kernels: Kernels,
+    mut progress: F,
+) -> Result<SolveReport>
+where
+    F: FnMut(&IterationSummary) + Send,
+{
+    options.validate()?;
+    let threads = resolve_threads(options.threads);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Invalid(format!("cannot start {threads} worker threads: {e}")))?;
+    pool.install(|| Minimizer::new(problem, options, threads, kernels, &mut progress)?.run())
+}
+
+/// The step of one iteration: reduced (`dc`) and eliminated (`de`) coordinates.
 struct Step {
     dc: Vec<f64>,
     de: Vec<f64>,
     linear_iterations: usize,
 }
 
-fn run<F: FnMut(&IterationSummary)>(
-    problem: &mut Problem,
-    options: &SolveOptions,
-    threads: usize,
-    (uniform_allowed, implicit_pcg): (bool, bool),
-    progress: &mut F,
-) -> Result<SolveReport> {
-    let t0 = Instant::now();
-    let mut times = PhaseTimes::default();
-    let elim = eliminated_kind(problem, &options.elimination)?;
-    let solver = resolve_solver(options, reduced_dim(problem, elim));
-    // PCG multiplies by the explicit `S` (one read of its blocks per product) when `S` takes
-    // no more memory than the Jacobian, else by the implicit form (two passes over the
-    // Jacobian per product, no `S`).
-    let mut st = Structure::build(problem, elim, true, threads)?;
-    if solver == LinearSolver::Iterative && (implicit_pcg || st.s_len > st.jac[st.res.len()]) {
-        st = Structure::build(problem, elim, false, threads)?;
-    }
-    if !uniform_allowed {
-        st.uniform = None;
-    }
-    let (ncs, nes) = (st.nc_scalar(), st.ne_scalar());
-    let mut r = vec![0.0; st.n_rows];
-    let mut jac = vec![0.0; st.jac[st.res.len()]];
-    let mut x = problem.values.clone();
-    let mut trial = x.clone();
+/// Why the loop stopped, with its sentence.
+type Stop = (Termination, String);
 
-    let t = Instant::now();
-    let sums = evaluate(problem, &st, &x, Some((&mut r, &mut jac)));
-    times.jacobians += t.elapsed().as_secs_f64();
-    if !sums.ok || !sums.cost.is_finite() {
-        return Err(Error::Numerical(
-            "the residuals cannot be evaluated at the initial point (a point behind a camera or a non-finite value)"
-                .into(),
-        ));
-    }
-    if options.gauge == Gauge::Fixed {
-        // The rank is a property of the residuals, not of the current robust weights (a
-        // redescending loss may zero most of them at a poor start): check without the losses.
+/// What the acceptance test made of a step.
+#[derive(Default)]
+struct StepEvaluation {
+    /// The step was accepted.
+    accepted: bool,
+    /// Cost decrease (0 when rejected).
+    cost_change: f64,
+    /// Actual over predicted decrease `ρ`.
+    relative_decrease: f64,
+    /// `|Δcost| ≤ function_tolerance · cost`.
+    function_tolerance_hit: bool,
+}
+
+/// The state of a trust-region solve (Ceres's `TrustRegionMinimizer`): the structure, the
+/// current and trial points, the linear system at the last accepted Jacobian, the radius and
+/// the history. [`Minimizer::new`] evaluates the start; [`Minimizer::run`] iterates.
+struct Minimizer<'a, F> {
+    problem: &'a mut Problem,
+    options: &'a SolveOptions,
+    progress: &'a mut F,
+    st: Structure,
+    /// `None` for PCG.
+    direct: Option<Direct>,
+    /// The linear solver in use (never `Auto`).
+    solver: LinearSolver,
+    sys: System,
+    /// Residuals and Jacobian at `x`.
+    r: Vec<f64>,
+    jac: Vec<f64>,
+    x: Vec<f64>,
+    trial: Vec<f64>,
+    step: Step,
+    /// Sums at the start and at the accepted point.
+    initial: EvalSums,
+    accepted: EvalSums,
+    cost: f64,
+    x_norm: f64,
+    radius: f64,
+    decrease_factor: f64,
+    /// `max |g|` at the last accepted point.
+    gradient: f64,
+    /// The system holds the Jacobian at `x` (the last step was accepted).
+    jac_fresh: bool,
+    /// The damped `V` blocks could all be inverted.
+    eliminated_ok: bool,
+    iteration: usize,
+    invalid_steps: usize,
+    history: Vec<IterationSummary>,
+    times: PhaseTimes,
+    t0: Instant,
+}
+
+impl<'a, F: FnMut(&IterationSummary)> Minimizer<'a, F> {
+    /// Analyses the structure, evaluates the start, checks the rank (fixed gauge), picks the
+    /// linear solver, builds the first system and reports iteration 0.
+    fn new(
+        problem: &'a mut Problem,
+        options: &'a SolveOptions,
+        threads: usize,
+        kernels: Kernels,
+        progress: &'a mut F,
+    ) -> Result<Self> {
+        let t0 = Instant::now();
+        let mut times = PhaseTimes::default();
+        let elim = eliminated_kind(problem, &options.elimination)?;
+        let solver = resolve_solver(options, reduced_dim(problem, elim));
+        let mut st = structure_for(problem, elim, solver, threads, kernels)?;
+        let mut r = vec![0.0; st.n_rows];
+        let mut jac = vec![0.0; st.jac[st.res.len()]];
+        let x = problem.values.clone();
+
         let t = Instant::now();
-        let robust = st.losses.iter().any(|l| l.kind != super::LossKind::Trivial);
-        let (r_plain, jac_plain) = if robust {
-            let n_losses = st.losses.len();
-            let saved = std::mem::replace(&mut st.losses, vec![super::Loss::TRIVIAL; n_losses]);
-            let (mut rp, mut jp) = (vec![0.0; r.len()], vec![0.0; jac.len()]);
-            evaluate(problem, &st, &x, Some((&mut rp, &mut jp)));
-            st.losses = saved;
-            (rp, jp)
-        } else {
-            (Vec::new(), Vec::new())
-        };
-        let (rr, jj) = if robust {
-            (&r_plain, &jac_plain)
-        } else {
-            (&r, &jac)
-        };
-        if st.explicit {
-            rank::check(problem, &st, rr, jj, options, threads)?;
-        } else {
-            let st_explicit = Structure::build(problem, elim, true, threads)?;
-            rank::check(problem, &st_explicit, rr, jj, options, threads)?;
+        let sums = evaluate(problem, &st, &x, Some((&mut r, &mut jac)));
+        times.jacobians += t.elapsed().as_secs_f64();
+        if !sums.ok || !sums.cost.is_finite() {
+            return Err(Error::Numerical(
+                "the residuals cannot be evaluated at the initial point (a point behind a camera or a non-finite value)"
+                    .into(),
+            ));
         }
-        times.other += t.elapsed().as_secs_f64();
-    }
-    let st = st;
-    let mut direct = match solver {
-        LinearSolver::Dense => Some(Direct::dense(&st, threads)),
-        LinearSolver::Sparse | LinearSolver::Auto => {
+        if options.gauge == Gauge::Fixed {
             let t = Instant::now();
-            let d = Direct::sparse(&st, threads).map_err(Error::Numerical)?;
-            times.factorization += t.elapsed().as_secs_f64();
-            Some(d)
+            check_rank(problem, &mut st, elim, &x, &r, &jac, options, threads)?;
+            times.other += t.elapsed().as_secs_f64();
         }
-        LinearSolver::Iterative => None,
-    };
-    let solver = match (solver, &direct) {
-        (LinearSolver::Auto, Some(d)) => choose_sparse_or_pcg(&st, d),
-        (s, _) => s,
-    };
-    if solver == LinearSolver::Iterative {
-        direct = None;
+        let (direct, solver) = linear_solver_for(&st, solver, threads, &mut times)?;
+        let (ncs, nes) = (st.nc_scalar(), st.ne_scalar());
+        let sys = System::new(&st);
+        let x_norm = free_norm(&st, &x);
+        let mut m = Minimizer {
+            problem,
+            options,
+            progress,
+            direct,
+            solver,
+            sys,
+            r,
+            jac,
+            trial: x.clone(),
+            x,
+            step: Step {
+                dc: vec![0.0; ncs],
+                de: vec![0.0; nes],
+                linear_iterations: 0,
+            },
+            initial: sums.clone(),
+            cost: sums.cost,
+            accepted: sums,
+            x_norm,
+            radius: options.initial_trust_region_radius,
+            decrease_factor: 2.0,
+            gradient: 0.0,
+            jac_fresh: true,
+            eliminated_ok: false,
+            iteration: 0,
+            invalid_steps: 0,
+            history: Vec::new(),
+            times,
+            t0,
+            st,
+        };
+        let t = Instant::now();
+        eliminated_blocks(&m.st, &m.r, &m.jac, &mut m.sys);
+        m.damp_and_build();
+        m.times.schur += t.elapsed().as_secs_f64();
+        m.gradient = m.sys.gradient_max_norm();
+        let elapsed = m.t0.elapsed().as_secs_f64();
+        m.log(IterationSummary {
+            iteration: 0,
+            cost: m.cost,
+            cost_change: 0.0,
+            gradient_max_norm: m.gradient,
+            step_norm: 0.0,
+            trust_region_radius: m.radius,
+            relative_decrease: 0.0,
+            step_is_successful: true,
+            linear_solver_iterations: 0,
+            iteration_time_s: elapsed,
+            cumulative_time_s: m.t0.elapsed().as_secs_f64(),
+        });
+        Ok(m)
     }
-    let mut sys = System::new(&st);
-    let initial = sums.clone();
-    let mut accepted = sums;
-    let mut cost = accepted.cost;
-    let mut radius = options.initial_trust_region_radius;
-    let mut decrease_factor = 2.0;
-    let mut history: Vec<IterationSummary> = Vec::new();
-    let mut step = Step {
-        dc: vec![0.0; ncs],
-        de: vec![0.0; nes],
-        linear_iterations: 0,
-    };
-    let mut x_norm = free_norm(&st, &x);
-    let damping_for = |radius: f64| Damping {
-        mu: match options.strategy {
-            Strategy::LevenbergMarquardt => 1.0 / radius,
-            Strategy::GaussNewton => 0.0,
-        },
-        min: options.min_lm_diagonal,
-        max: options.max_lm_diagonal,
-    };
 
-    let t = Instant::now();
-    eliminated_blocks(&st, &r, &jac, &mut sys);
-    let mut e_ok = damp_eliminated(&st, &mut sys, damping_for(radius));
-    build(&st, &r, &jac, &mut sys, damping_for(radius));
-    times.schur += t.elapsed().as_secs_f64();
-    let mut gradient = sys.gradient_max_norm();
-    let mut jac_fresh = true;
-    let mut summary = IterationSummary {
-        iteration: 0,
-        cost,
-        cost_change: 0.0,
-        gradient_max_norm: gradient,
-        step_norm: 0.0,
-        trust_region_radius: radius,
-        relative_decrease: 0.0,
-        step_is_successful: true,
-        linear_solver_iterations: 0,
-        iteration_time_s: t0.elapsed().as_secs_f64(),
-        cumulative_time_s: t0.elapsed().as_secs_f64(),
-    };
-    progress(&summary);
-    history.push(summary);
+    /// Iterates until a stopping test holds, then writes the final values into the problem.
+    fn run(mut self) -> Result<SolveReport> {
+        let (termination, message) = loop {
+            if let Some(stop) = self.stop_before_step() {
+                break stop;
+            }
+            if let Some(stop) = self.iterate()? {
+                break stop;
+            }
+        };
+        Ok(self.report(termination, message))
+    }
 
-    let mut iteration = 0;
-    let mut invalid_steps = 0;
-    let (termination, message) = loop {
-        if ncs + nes == 0 {
-            break (Termination::Converged, "no free parameters".to_string());
+    /// The damping of the current radius (none for Gauss–Newton).
+    fn damping(&self) -> Damping {
+        Damping {
+            mu: match self.options.strategy {
+                Strategy::LevenbergMarquardt => 1.0 / self.radius,
+                Strategy::GaussNewton => 0.0,
+            },
+            min: self.options.min_lm_diagonal,
+            max: self.options.max_lm_diagonal,
         }
-        if jac_fresh && gradient <= options.gradient_tolerance {
-            break (
+    }
+
+    /// Damps and inverts the `V` blocks and builds the reduced system at the current radius.
+    fn damp_and_build(&mut self) {
+        let damping = self.damping();
+        self.eliminated_ok = damp_eliminated(&self.st, &mut self.sys, damping);
+        build(&self.st, &self.r, &self.jac, &mut self.sys, damping);
+    }
+
+    /// Reports an iteration and keeps it.
+    fn log(&mut self, summary: IterationSummary) {
+        (self.progress)(&summary);
+        self.history.push(summary);
+    }
+
+    /// The tests that stop the loop before a step is computed: nothing to solve, the
+    /// gradient tolerance (at a fresh Jacobian), the iteration limit.
+    fn stop_before_step(&self) -> Option<Stop> {
+        let options = self.options;
+        if self.st.nc_scalar() + self.st.ne_scalar() == 0 {
+            return Some((Termination::Converged, "no free parameters".to_string()));
+        }
+        if self.jac_fresh && self.gradient <= options.gradient_tolerance {
+            return Some((
                 Termination::Converged,
                 format!(
-                    "gradient tolerance reached: max |g| = {gradient:e} ≤ {:e}",
-                    options.gradient_tolerance
+                    "gradient tolerance reached: max |g| = {:e} ≤ {:e}",
+                    self.gradient, options.gradient_tolerance
                 ),
-            );
+            ));
         }
-        if iteration >= options.max_iterations {
-            break (
+        if self.iteration >= options.max_iterations {
+            return Some((
                 Termination::MaxIterations,
-                format!("maximum number of iterations ({iteration}) reached"),
-            );
+                format!("maximum number of iterations ({}) reached", self.iteration),
+            ));
         }
-        iteration += 1;
-        let it_start = Instant::now();
+        None
+    }
 
-        // Linear solve.
+    /// One iteration: step, acceptance, radius update, stopping tests, the next system.
+    fn iterate(&mut self) -> Result<Option<Stop>> {
+        self.iteration += 1;
+        let it_start = Instant::now();
+        let solved = self.compute_step();
+        let step_norm =
+            (dot(&self.step.dc, &self.step.dc) + dot(&self.step.de, &self.step.de)).sqrt();
+        let mut trial = None;
+        if solved && step_norm.is_finite() {
+            if self.step_is_negligible(step_norm) {
+                self.log(IterationSummary {
+                    iteration: self.iteration,
+                    cost: self.cost,
+                    cost_change: 0.0,
+                    gradient_max_norm: self.gradient,
+                    step_norm,
+                    trust_region_radius: self.radius,
+                    relative_decrease: 0.0,
+                    step_is_successful: false,
+                    linear_solver_iterations: self.step.linear_iterations,
+                    iteration_time_s: it_start.elapsed().as_secs_f64(),
+                    cumulative_time_s: self.t0.elapsed().as_secs_f64(),
+                });
+                return Ok(Some((
+                    Termination::Converged,
+                    format!("parameter tolerance reached: |δ| = {step_norm:e}"),
+                )));
+            }
+            trial = self.evaluate_trial();
+        }
+        let outcome = self.accept_or_reject(trial);
+        let stop = self.stop_after_step(&outcome);
+        if stop.is_none() {
+            self.next_system(outcome.accepted)?;
+        }
+        self.log(IterationSummary {
+            iteration: self.iteration,
+            cost: self.cost,
+            cost_change: outcome.cost_change,
+            gradient_max_norm: self.gradient,
+            step_norm,
+            trust_region_radius: self.radius,
+            relative_decrease: outcome.relative_decrease,
+            step_is_successful: outcome.accepted,
+            linear_solver_iterations: self.step.linear_iterations,
+            iteration_time_s: it_start.elapsed().as_secs_f64(),
+            cumulative_time_s: self.t0.elapsed().as_secs_f64(),
+        });
+        Ok(stop)
+    }
+
+    /// Solves the damped reduced system for `δc` (direct or PCG) and back-substitutes `δe`;
+    /// `false` when the solve failed.
+    fn compute_step(&mut self) -> bool {
         let t = Instant::now();
-        step.linear_iterations = 1;
-        let solved = e_ok
-            && if ncs == 0 {
+        self.step.linear_iterations = 1;
+        let solved = self.eliminated_ok
+            && if self.st.nc_scalar() == 0 {
                 true
-            } else if let Some(d) = direct.as_mut() {
-                if d.factor(&st, &sys.s, None) {
-                    step.dc.copy_from_slice(&sys.rhs);
-                    d.solve(&mut step.dc);
+            } else if let Some(d) = self.direct.as_mut() {
+                if d.factor(&self.st, &self.sys.s, None) {
+                    self.step.dc.copy_from_slice(&self.sys.rhs);
+                    d.solve(&mut self.step.dc);
                     true
                 } else {
                     false
                 }
             } else {
-                match block_jacobi(&st, &sys) {
+                match block_jacobi(&self.st, &self.sys) {
                     Some(pre) => {
                         let out = pcg(
-                            &st,
-                            &jac,
-                            &sys,
+                            &self.st,
+                            &self.jac,
+                            &self.sys,
                             &pre,
-                            &mut step.dc,
-                            options.pcg_tolerance,
-                            options.pcg_max_iterations,
+                            &mut self.step.dc,
+                            self.options.pcg_tolerance,
+                            self.options.pcg_max_iterations,
                         );
-                        step.linear_iterations = out.iterations;
+                        self.step.linear_iterations = out.iterations;
                         out.ok
                     }
                     None => false,
                 }
             };
-        times.factorization += t.elapsed().as_secs_f64();
+        self.times.factorization += t.elapsed().as_secs_f64();
         if solved {
             let t = Instant::now();
-            back_substitute(&st, &jac, &sys, &step.dc, &mut step.de);
-            times.back_substitution += t.elapsed().as_secs_f64();
+            back_substitute(
+                &self.st,
+                &self.jac,
+                &self.sys,
+                &self.step.dc,
+                &mut self.step.de,
+            );
+            self.times.back_substitution += t.elapsed().as_secs_f64();
         }
-        let step_norm = (dot(&step.dc, &step.dc) + dot(&step.de, &step.de)).sqrt();
-        let mut outcome = None;
-        if solved && step_norm.is_finite() {
-            if step_norm <= options.parameter_tolerance * (x_norm + options.parameter_tolerance) {
-                summary = IterationSummary {
-                    iteration,
-                    cost,
-                    cost_change: 0.0,
-                    gradient_max_norm: gradient,
-                    step_norm,
-                    trust_region_radius: radius,
-                    relative_decrease: 0.0,
-                    step_is_successful: false,
-                    linear_solver_iterations: step.linear_iterations,
-                    iteration_time_s: it_start.elapsed().as_secs_f64(),
-                    cumulative_time_s: t0.elapsed().as_secs_f64(),
-                };
-                progress(&summary);
-                history.push(summary);
-                break (
-                    Termination::Converged,
-                    format!("parameter tolerance reached: |δ| = {step_norm:e}"),
-                );
-            }
-            let g_dot = dot(&sys.gc, &step.dc) + dot(&sys.ge, &step.de);
-            let model_decrease = -(g_dot + 0.5 * jacobian_step_sq(&st, &jac, &step.dc, &step.de));
-            apply_step(problem, &st, &x, &step.dc, &step.de, &mut trial);
-            let t = Instant::now();
-            let trial_sums = evaluate(problem, &st, &trial, None);
-            times.jacobians += t.elapsed().as_secs_f64();
-            if trial_sums.ok && trial_sums.cost.is_finite() {
-                outcome = Some((trial_sums, model_decrease));
-            }
-        }
+        solved
+    }
 
-        let mut step_ok = false;
+    /// The parameter tolerance: `‖δ‖ ≤ tol · (‖x‖ + tol)`.
+    fn step_is_negligible(&self, step_norm: f64) -> bool {
+        let tol = self.options.parameter_tolerance;
+        step_norm <= tol * (self.x_norm + tol)
+    }
+
+    /// The model's predicted decrease `−gᵀδ − ½‖Jδ‖²` and the sums at `x ⊞ δ` (in `trial`),
+    /// or `None` when the trial point cannot be evaluated.
+    fn evaluate_trial(&mut self) -> Option<(EvalSums, f64)> {
+        let (st, step) = (&self.st, &self.step);
+        let g_dot = dot(&self.sys.gc, &step.dc) + dot(&self.sys.ge, &step.de);
+        let model_decrease = -(g_dot + 0.5 * jacobian_step_sq(st, &self.jac, &step.dc, &step.de));
+        apply_step(
+            self.problem,
+            st,
+            &self.x,
+            &step.dc,
+            &step.de,
+            &mut self.trial,
+        );
+        let t = Instant::now();
+        let trial_sums = evaluate(self.problem, st, &self.trial, None);
+        self.times.jacobians += t.elapsed().as_secs_f64();
+        (trial_sums.ok && trial_sums.cost.is_finite()).then_some((trial_sums, model_decrease))
+    }
+
+    /// The acceptance test on `ρ` (LM) or on the cost (Gauss–Newton); moves to the trial
+    /// point when accepted and updates the radius either way. `None`: an invalid step.
+    fn accept_or_reject(&mut self, trial: Option<(EvalSums, f64)>) -> StepEvaluation {
+        let Some((trial_sums, model_decrease)) = trial else {
+            self.invalid_steps += 1;
+            self.shrink_radius();
+            return StepEvaluation::default();
+        };
+        let options = self.options;
+        self.invalid_steps = 0;
+        let change = self.cost - trial_sums.cost;
+        let relative_decrease = if model_decrease > 0.0 {
+            change / model_decrease
+        } else {
+            f64::NEG_INFINITY
+        };
+        let function_tolerance_hit = change.abs() <= options.function_tolerance * self.cost;
+        let accepted = match options.strategy {
+            Strategy::LevenbergMarquardt => relative_decrease > options.min_relative_decrease,
+            Strategy::GaussNewton => change > 0.0,
+        };
         let mut cost_change = 0.0;
-        let mut relative_decrease = 0.0;
-        let mut tolerance_hit = false;
-        match outcome {
-            None => {
-                invalid_steps += 1;
-                radius /= decrease_factor;
-                decrease_factor *= 2.0;
-            }
-            Some((trial_sums, model_decrease)) => {
-                invalid_steps = 0;
-                let change = cost - trial_sums.cost;
-                relative_decrease = if model_decrease > 0.0 {
-                    change / model_decrease
-                } else {
-                    f64::NEG_INFINITY
-                };
-                tolerance_hit = change.abs() <= options.function_tolerance * cost;
-                step_ok = match options.strategy {
-                    Strategy::LevenbergMarquardt => {
-                        relative_decrease > options.min_relative_decrease
-                    }
-                    Strategy::GaussNewton => change > 0.0,
-                };
-                if step_ok {
-                    cost_change = change;
-                    cost = trial_sums.cost;
-                    std::mem::swap(&mut x, &mut trial);
-                    x_norm = free_norm(&st, &x);
-                    accepted = trial_sums;
-                    let factor = (1.0 - (2.0 * relative_decrease - 1.0).powi(3)).max(1.0 / 3.0);
-                    radius = (radius / factor).min(options.max_trust_region_radius);
-                    decrease_factor = 2.0;
-                } else {
-                    radius /= decrease_factor;
-                    decrease_factor *= 2.0;
-                }
-            }
+        if accepted {
+            cost_change = change;
+            self.cost = trial_sums.cost;
+            std::mem::swap(&mut self.x, &mut self.trial);
+            self.x_norm = free_norm(&self.st, &self.x);
+            self.accepted = trial_sums;
+            self.expand_radius(relative_decrease);
+        } else {
+            self.shrink_radius();
         }
-        let stop = if tolerance_hit {
+        StepEvaluation {
+            accepted,
+            cost_change,
+            relative_decrease,
+            function_tolerance_hit,
+        }
+    }
+
+    /// After an accepted step: `radius ← radius / max(1/3, 1 − (2ρ − 1)³)`, capped.
+    fn expand_radius(&mut self, relative_decrease: f64) {
+        let factor = (1.0 - (2.0 * relative_decrease - 1.0).powi(3)).max(1.0 / 3.0);
+        self.radius = (self.radius / factor).min(self.options.max_trust_region_radius);
+        self.decrease_factor = 2.0;
+    }
+
+    /// After a rejected or invalid step: `radius ← radius / factor`, `factor ← 2 factor`.
+    fn shrink_radius(&mut self) {
+        self.radius /= self.decrease_factor;
+        self.decrease_factor *= 2.0;
+    }
+
+    /// The tests that stop the loop after a step: the function tolerance, too many invalid
+    /// steps, a collapsed trust region, a Gauss–Newton step that did not decrease the cost.
+    fn stop_after_step(&self, outcome: &StepEvaluation) -> Option<Stop> {
+        let options = self.options;
+        if outcome.function_tolerance_hit {
             Some((
                 Termination::Converged,
                 format!(
@@ -380,87 +549,193 @@ fn run<F: FnMut(&IterationSummary)>(
                     options.function_tolerance
                 ),
             ))
-        } else if invalid_steps > options.max_consecutive_invalid_steps {
+        } else if self.invalid_steps > options.max_consecutive_invalid_steps {
             Some((
                 Termination::Failed,
                 format!(
-                    "{invalid_steps} consecutive invalid steps (linear solver or evaluation failure)"
+                    "{} consecutive invalid steps (linear solver or evaluation failure)",
+                    self.invalid_steps
                 ),
             ))
-        } else if radius < options.min_trust_region_radius {
+        } else if self.radius < options.min_trust_region_radius {
             Some((
                 Termination::NoProgress,
                 "trust-region radius below its minimum".to_string(),
             ))
-        } else if options.strategy == Strategy::GaussNewton && !step_ok {
+        } else if options.strategy == Strategy::GaussNewton && !outcome.accepted {
             Some((
                 Termination::NoProgress,
                 "Gauss–Newton step did not decrease the cost".to_string(),
             ))
         } else {
             None
-        };
-        if stop.is_none() {
-            let t = Instant::now();
-            if step_ok {
-                let sums = evaluate(problem, &st, &x, Some((&mut r, &mut jac)));
-                times.jacobians += t.elapsed().as_secs_f64();
-                if !sums.ok {
-                    return Err(Error::Numerical(
-                        "Jacobian evaluation failed at an accepted point".into(),
-                    ));
-                }
-                let t = Instant::now();
-                eliminated_blocks(&st, &r, &jac, &mut sys);
-                times.schur += t.elapsed().as_secs_f64();
-            }
-            let t = Instant::now();
-            e_ok = damp_eliminated(&st, &mut sys, damping_for(radius));
-            build(&st, &r, &jac, &mut sys, damping_for(radius));
-            times.schur += t.elapsed().as_secs_f64();
-            if step_ok {
-                gradient = sys.gradient_max_norm();
-            }
-            jac_fresh = step_ok;
         }
-        summary = IterationSummary {
-            iteration,
-            cost,
-            cost_change,
-            gradient_max_norm: gradient,
-            step_norm,
-            trust_region_radius: radius,
-            relative_decrease,
-            step_is_successful: step_ok,
-            linear_solver_iterations: step.linear_iterations,
-            iteration_time_s: it_start.elapsed().as_secs_f64(),
-            cumulative_time_s: t0.elapsed().as_secs_f64(),
-        };
-        progress(&summary);
-        history.push(summary);
-        if let Some(s) = stop {
-            break s;
-        }
-    };
+    }
 
-    problem.values.copy_from_slice(&x);
-    times.total = t0.elapsed().as_secs_f64();
-    times.other += times.total
-        - (times.jacobians
-            + times.schur
-            + times.factorization
-            + times.back_substitution
-            + times.other);
-    let n_obs = st.res.len();
-    let rms = |s: &EvalSums| {
-        if n_obs == 0 {
-            0.0
-        } else {
-            (s.sq_unweighted / n_obs as f64).sqrt()
+    /// The system of the next iteration: after an accepted step a new Jacobian and new `V`
+    /// blocks, then (either way) the damping of the new radius and the reduced system.
+    fn next_system(&mut self, step_accepted: bool) -> Result<()> {
+        let t = Instant::now();
+        if step_accepted {
+            let sums = evaluate(
+                self.problem,
+                &self.st,
+                &self.x,
+                Some((&mut self.r, &mut self.jac)),
+            );
+            self.times.jacobians += t.elapsed().as_secs_f64();
+            if !sums.ok {
+                return Err(Error::Numerical(
+                    "Jacobian evaluation failed at an accepted point".into(),
+                ));
+            }
+            let t = Instant::now();
+            eliminated_blocks(&self.st, &self.r, &self.jac, &mut self.sys);
+            self.times.schur += t.elapsed().as_secs_f64();
         }
+        let t = Instant::now();
+        self.damp_and_build();
+        self.times.schur += t.elapsed().as_secs_f64();
+        if step_accepted {
+            self.gradient = self.sys.gradient_max_norm();
+        }
+        self.jac_fresh = step_accepted;
+        Ok(())
+    }
+
+    /// Writes the final values into the problem and assembles the report.
+    fn report(self, termination: Termination, message: String) -> SolveReport {
+        self.problem.values.copy_from_slice(&self.x);
+        let mut times = self.times;
+        times.total = self.t0.elapsed().as_secs_f64();
+        times.other += times.total
+            - (times.jacobians
+                + times.schur
+                + times.factorization
+                + times.back_substitution
+                + times.other);
+        let st = &self.st;
+        let n_obs = st.res.len();
+        let rms = |s: &EvalSums| {
+            if n_obs == 0 {
+                0.0
+            } else {
+                (s.sq_unweighted / n_obs as f64).sqrt()
+            }
+        };
+        let (ncs, nes) = (st.nc_scalar(), st.ne_scalar());
+        SolveReport {
+            termination,
+            message,
+            iterations: self.iteration,
+            initial_cost: self.initial.cost,
+            final_cost: self.cost,
+            initial_rms: rms(&self.initial),
+            final_rms: rms(&self.accepted),
+            observations: n_obs,
+            residual_rows: st.n_rows,
+            parameters: ncs + nes,
+            pose_parameters: pose_parameters(self.problem, st),
+            eliminated_parameters: nes,
+            linear_solver: self.solver,
+            time_s: times,
+            robust: robust_summaries(st, &self.accepted),
+            history: self.history,
+        }
+    }
+}
+
+/// The structure of the solve. PCG multiplies by the explicit `S` (one read of its blocks per
+/// product) when `S` takes no more memory than the Jacobian, else by the implicit form (two
+/// passes over the Jacobian per product, no `S`).
+fn structure_for(
+    problem: &Problem,
+    elim: Option<super::BlockKind>,
+    solver: LinearSolver,
+    threads: usize,
+    kernels: Kernels,
+) -> Result<Structure> {
+    let mut st = Structure::build(problem, elim, true, threads)?;
+    if solver == LinearSolver::Iterative
+        && (kernels.implicit_pcg || st.s_len > st.jac[st.res.len()])
+    {
+        st = Structure::build(problem, elim, false, threads)?;
+    }
+    if !kernels.fixed_size {
+        st.uniform = None;
+    }
+    Ok(st)
+}
+
+/// The rank check of [`Gauge::Fixed`] at the start. The rank is a property of the residuals,
+/// not of the current robust weights (a redescending loss may zero most of them at a poor
+/// start): with robust losses the residuals and Jacobian are re-evaluated without them.
+#[allow(clippy::too_many_arguments)]
+fn check_rank(
+    problem: &Problem,
+    st: &mut Structure,
+    elim: Option<super::BlockKind>,
+    x: &[f64],
+    r: &[f64],
+    jac: &[f64],
+    options: &SolveOptions,
+    threads: usize,
+) -> Result<()> {
+    let robust = st.losses.iter().any(|l| l.kind != super::LossKind::Trivial);
+    let (r_plain, jac_plain) = if robust {
+        let n_losses = st.losses.len();
+        let saved = std::mem::replace(&mut st.losses, vec![super::Loss::TRIVIAL; n_losses]);
+        let (mut rp, mut jp) = (vec![0.0; r.len()], vec![0.0; jac.len()]);
+        evaluate(problem, st, x, Some((&mut rp, &mut jp)));
+        st.losses = saved;
+        (rp, jp)
+    } else {
+        (Vec::new(), Vec::new())
     };
-    let robust = st
-        .losses
+    let (rr, jj) = if robust {
+        (&r_plain[..], &jac_plain[..])
+    } else {
+        (r, jac)
+    };
+    if st.explicit {
+        rank::check(problem, st, rr, jj, options, threads)
+    } else {
+        let st_explicit = Structure::build(problem, elim, true, threads)?;
+        rank::check(problem, &st_explicit, rr, jj, options, threads)
+    }
+}
+
+/// The direct solver (with its symbolic analysis) for `solver`, and the solver finally used:
+/// `Auto` becomes sparse or PCG by [`choose_sparse_or_pcg`].
+fn linear_solver_for(
+    st: &Structure,
+    solver: LinearSolver,
+    threads: usize,
+    times: &mut PhaseTimes,
+) -> Result<(Option<Direct>, LinearSolver)> {
+    let mut direct = match solver {
+        LinearSolver::Dense => Some(Direct::dense(st, threads)),
+        LinearSolver::Sparse | LinearSolver::Auto => {
+            let t = Instant::now();
+            let d = Direct::sparse(st, threads).map_err(Error::Numerical)?;
+            times.factorization += t.elapsed().as_secs_f64();
+            Some(d)
+        }
+        LinearSolver::Iterative => None,
+    };
+    let solver = match (solver, &direct) {
+        (LinearSolver::Auto, Some(d)) => choose_sparse_or_pcg(st, d),
+        (s, _) => s,
+    };
+    if solver == LinearSolver::Iterative {
+        direct = None;
+    }
+    Ok((direct, solver))
+}
+
+/// One entry per non-trivial loss: how many residuals it down-weighted at the final point.
+fn robust_summaries(st: &Structure, accepted: &EvalSums) -> Vec<RobustSummary> {
+    st.losses
         .iter()
         .enumerate()
         .filter(|(_, l)| l.kind != super::LossKind::Trivial)
@@ -470,32 +745,18 @@ fn run<F: FnMut(&IterationSummary)>(
             downweighted: accepted.downweighted[i],
             residuals: st.res.iter().filter(|e| e.loss as usize == i).count(),
         })
-        .collect();
-    let pose_parameters = problem
+        .collect()
+}
+
+/// Free coordinates of the pose blocks.
+fn pose_parameters(problem: &Problem, st: &Structure) -> usize {
+    problem
         .blocks
         .iter()
         .enumerate()
         .filter(|(i, b)| b.kind.is_pose() && st.role[*i] != Role::Fixed)
         .map(|(i, _)| st.blk_rdim[i] as usize)
-        .sum();
-    Ok(SolveReport {
-        termination,
-        message,
-        iterations: iteration,
-        initial_cost: initial.cost,
-        final_cost: cost,
-        initial_rms: rms(&initial),
-        final_rms: rms(&accepted),
-        observations: n_obs,
-        residual_rows: st.n_rows,
-        parameters: ncs + nes,
-        pose_parameters,
-        eliminated_parameters: nes,
-        linear_solver: solver,
-        time_s: times,
-        robust,
-        history,
-    })
+        .sum()
 }
 
 /// `‖x‖` over the ambient values of the free blocks.

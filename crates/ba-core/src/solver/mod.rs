@@ -46,6 +46,7 @@ pub(crate) mod schur;
 pub(crate) mod small;
 pub(crate) mod structure;
 pub mod summary;
+pub(crate) mod system;
 pub(crate) mod uniform;
 
 #[cfg(test)]

@@ -16,9 +16,10 @@
 use super::linear::{Direct, explicit_times, norm};
 use super::options::SolveOptions;
 use super::problem::Problem;
-use super::schur::{Damping, System, build, damp_eliminated, eliminated_blocks};
+use super::schur::{build, damp_eliminated, eliminated_blocks};
 use super::small::min_scaled_pivot;
 use super::structure::Structure;
+use super::system::{Damping, System};
 use crate::{Error, Result};
 use rand::Rng;
 

@@ -21,7 +21,6 @@
 use super::loss::Loss;
 use super::options::Elimination;
 use super::problem::{BlockKind, Problem};
-use super::uniform::Shape;
 use crate::{Error, Result};
 use std::ops::Range;
 
@@ -136,6 +135,75 @@ pub(crate) struct Structure {
     pub uniform: Option<Shape>,
     /// No block has fixed or tied coordinates: reduced Jacobians are the natural ones.
     pub identity_maps: bool,
+}
+
+/// The common shape of every residual of a uniform structure (the fixed-size kernels of
+/// [`super::uniform`] exist for the [`SUPPORTED`] shapes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Shape {
+    /// Residual rows.
+    pub r: usize,
+    /// Free coordinates of the reduced (camera) block.
+    pub cd: usize,
+    /// Free coordinates of the eliminated (point) block.
+    pub ed: usize,
+}
+
+/// The shapes with compiled kernels.
+const SUPPORTED: [Shape; 3] = [
+    Shape { r: 2, cd: 9, ed: 3 },
+    Shape { r: 2, cd: 6, ed: 3 },
+    Shape { r: 2, cd: 7, ed: 3 },
+];
+
+impl Shape {
+    /// The shape of `st` when it qualifies for the fixed-size kernels.
+    pub(crate) fn detect(st: &Structure) -> Option<Shape> {
+        if st.ne == 0 || st.e_res[st.ne] != st.res.len() {
+            return None;
+        }
+        let first = st.res.first()?;
+        let r = first.dim as usize;
+        let ed = st.e_dim[0];
+        let cd = st.c_dim.first().copied().unwrap_or(0);
+        let shape = Shape { r, cd, ed };
+        if !SUPPORTED.contains(&shape)
+            || st.e_dim.iter().any(|&d| d != ed)
+            || st.c_dim.iter().any(|&d| d != cd)
+        {
+            return None;
+        }
+        for j in 0..st.ne {
+            let mut with_camera = 0;
+            for k in st.e_res[j]..st.e_res[j + 1] {
+                let e = &st.res[k];
+                if e.dim as usize != r {
+                    return None;
+                }
+                let mut reduced = 0;
+                let mut eliminated = 0;
+                for s in st.slots_of(k) {
+                    if s.rdim == 0 {
+                        continue;
+                    }
+                    if s.c != NONE {
+                        reduced += 1;
+                    } else {
+                        eliminated += 1;
+                    }
+                }
+                if reduced > 1 || eliminated != 1 {
+                    return None;
+                }
+                with_camera += reduced;
+            }
+            // Each camera of the block once (a repeated observation would need summing W).
+            if with_camera != st.cams_of(j).len() {
+                return None;
+            }
+        }
+        Some(shape)
+    }
 }
 
 /// Decides the eliminated kind (see [`Elimination`]).

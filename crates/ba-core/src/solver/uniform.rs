@@ -4,7 +4,7 @@
 //! loops differ: every small product has compile-time sizes, so it is unrolled and
 //! vectorised, and no per-block offsets or dimensions are looked up in the inner loops.
 //!
-//! [`Shape::detect`] decides whether a structure qualifies (every point sees each of its
+//! [`Shape::detect`](super::structure::Shape::detect) decides whether a structure qualifies (every point sees each of its
 //! cameras once, no residual without an eliminated block) and the entry points here return
 //! `false` for any other structure, so the callers fall back to the generic loops.
 //!
@@ -17,102 +17,9 @@
 // Index loops over small dense blocks read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-use super::schur::{System, TaskOut};
-use super::structure::{NONE, Structure, Task};
+use super::structure::{NONE, Shape, Structure, Task};
+use super::system::{System, TaskOut};
 use nalgebra::{SMatrix, SVector};
-
-/// The common shape of every residual of a uniform structure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Shape {
-    /// Residual rows.
-    pub r: usize,
-    /// Free coordinates of the reduced (camera) block.
-    pub cd: usize,
-    /// Free coordinates of the eliminated (point) block.
-    pub ed: usize,
-}
-
-#[cfg(test)]
-thread_local! {
-    /// Tests set this to run the generic loops on a uniform problem (read by `solve` on the
-    /// calling thread).
-    pub(crate) static GENERIC_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-    /// Tests set this to make PCG use the implicit product even when `S` would fit.
-    pub(crate) static IMPLICIT_PCG: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Test switches of a solve, read on the thread that calls `solve` (`(fixed-size kernels
-/// allowed, PCG forced implicit)`); outside tests always `(true, false)`.
-pub(crate) fn hooks() -> (bool, bool) {
-    #[cfg(test)]
-    {
-        (
-            !GENERIC_ONLY.with(|g| g.get()),
-            IMPLICIT_PCG.with(|g| g.get()),
-        )
-    }
-    #[cfg(not(test))]
-    {
-        (true, false)
-    }
-}
-
-/// The shapes with compiled kernels.
-const SUPPORTED: [Shape; 3] = [
-    Shape { r: 2, cd: 9, ed: 3 },
-    Shape { r: 2, cd: 6, ed: 3 },
-    Shape { r: 2, cd: 7, ed: 3 },
-];
-
-impl Shape {
-    /// The shape of `st` when it qualifies for the fixed-size kernels.
-    pub(crate) fn detect(st: &Structure) -> Option<Shape> {
-        if st.ne == 0 || st.e_res[st.ne] != st.res.len() {
-            return None;
-        }
-        let first = st.res.first()?;
-        let r = first.dim as usize;
-        let ed = st.e_dim[0];
-        let cd = st.c_dim.first().copied().unwrap_or(0);
-        let shape = Shape { r, cd, ed };
-        if !SUPPORTED.contains(&shape)
-            || st.e_dim.iter().any(|&d| d != ed)
-            || st.c_dim.iter().any(|&d| d != cd)
-        {
-            return None;
-        }
-        for j in 0..st.ne {
-            let mut with_camera = 0;
-            for k in st.e_res[j]..st.e_res[j + 1] {
-                let e = &st.res[k];
-                if e.dim as usize != r {
-                    return None;
-                }
-                let mut reduced = 0;
-                let mut eliminated = 0;
-                for s in st.slots_of(k) {
-                    if s.rdim == 0 {
-                        continue;
-                    }
-                    if s.c != NONE {
-                        reduced += 1;
-                    } else {
-                        eliminated += 1;
-                    }
-                }
-                if reduced > 1 || eliminated != 1 {
-                    return None;
-                }
-                with_camera += reduced;
-            }
-            // Each camera of the block once (a repeated observation would need summing W).
-            if with_camera != st.cams_of(j).len() {
-                return None;
-            }
-        }
-        Some(shape)
-    }
-}
 
 /// Calls `$f::<R, CD, ED>($args…)` for the structure's shape; `false` when it has none.
 macro_rules! dispatch {

@@ -25,8 +25,9 @@
 use crate::solver::evaluate::evaluate;
 use crate::solver::linear::Direct;
 use crate::solver::lm::resolve_threads;
-use crate::solver::schur::{Damping, System, build, damp_eliminated, eliminated_blocks};
+use crate::solver::schur::{build, damp_eliminated, eliminated_blocks};
 use crate::solver::structure::{NONE, Role, Structure, eliminated_kind};
+use crate::solver::system::{Damping, System};
 use crate::solver::{BlockId, Problem, SolveOptions};
 use crate::{Error, Result};
 use nalgebra::DMatrix;
