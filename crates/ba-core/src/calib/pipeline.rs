@@ -455,6 +455,11 @@ pub fn calibrate(obs: &Observations, options: &CalibrateOptions) -> Result<Calib
 }
 
 /// [`calibrate`] on resolved data, sending notes and warnings to `log` as they happen.
+///
+/// The stages: linear initialisation per camera; for a rig, each camera's own bundle
+/// adjustment and the initial extrinsics; the joint layout (one target pose per frame); the
+/// joint fit (dropping distortion terms while it is rank deficient); model selection; the
+/// statistics, checks and the result.
 pub fn calibrate_with_log(
     data: CalibrationData,
     options: &CalibrateOptions,
@@ -462,152 +467,156 @@ pub fn calibrate_with_log(
 ) -> Result<Calibrated> {
     options.validate()?;
     let t0 = Instant::now();
-    let mut logger = Logger {
+    let logger = Logger {
         log,
         warnings: Vec::new(),
         notes: Vec::new(),
     };
-    let n_cams = data.cameras.len();
     let Resolved {
-        mut setups,
+        setups,
         auto,
         fixed_values,
     } = resolve_setups(&data, options)?;
-    let sopt = solve_options(options.threads, options.max_iterations);
+    let mut run = Run {
+        sopt: solve_options(options.threads, options.max_iterations),
+        data,
+        options,
+        logger,
+        setups,
+        auto,
+        totals: Totals::default(),
+        t0,
+    };
     let loss = options.loss;
     if loss.kind != LossKind::Trivial {
-        logger.info(format!(
+        run.logger.info(format!(
             "robust loss {} with scale {} σ",
             loss.kind.name(),
             loss.scale
         ));
     }
-    let mut totals = Totals::default();
+    let mut start = run.initialise(&fixed_values)?;
+    let rig_from_camera = run.initial_rig(&mut start)?;
+    let (layout, mut state) = run.joint_layout(&start.view_pose, rig_from_camera, start.intrinsics);
+    let mut selection = Vec::new();
+    let current = run.joint_fit(&layout, &mut state, &mut selection)?;
+    let current = run.select_model(&layout, &mut state, current, &mut selection)?;
+    run.finish(
+        layout,
+        state,
+        current,
+        selection,
+        start.excluded,
+        start.initialisation,
+    )
+}
 
-    // 1. Linear initialisation per camera.
-    let mut intrinsics = Vec::with_capacity(n_cams);
-    let mut initialisation = Vec::with_capacity(n_cams);
-    let mut view_pose: Vec<Vec<Option<Pose>>> = data
-        .frames
-        .iter()
-        .map(|f| vec![None; f.views.len()])
-        .collect();
-    let mut excluded = Vec::new();
-    for c in 0..n_cams {
-        let info = &data.cameras[c];
-        let start = camera_start(&data, c)?;
-        let how = describe_source(&start.source);
-        logger.info(format!("camera \"{}\": {how}", info.name));
-        initialisation.push(how);
-        let mut usable = 0;
-        for ((f, v), pose) in start.views {
-            match pose {
-                Ok(p) => {
-                    view_pose[f][v] = Some(p);
-                    usable += 1;
-                }
-                Err(reason) => {
-                    logger.warn(format!("{} excluded: {reason}", data.describe_view(f, v)));
-                    excluded.push(ExcludedView {
-                        frame: f,
-                        view: data.frames[f].views[v].index,
-                        camera: c,
-                        reason,
-                    });
+/// A calibration in progress: the data, the per-camera setups (changed by model selection),
+/// the log and the running totals of the solves.
+struct Run<'a> {
+    data: CalibrationData,
+    options: &'a CalibrateOptions,
+    logger: Logger<'a>,
+    setups: Vec<CameraSetup>,
+    /// Per camera: model selection runs on it.
+    auto: Vec<bool>,
+    sopt: SolveOptions,
+    totals: Totals,
+    t0: Instant,
+}
+
+/// The result of the linear initialisation.
+struct Start {
+    /// Per camera: its intrinsic parameters.
+    intrinsics: Vec<Vec<f64>>,
+    /// Per camera: how it was initialised.
+    initialisation: Vec<String>,
+    /// Per frame and view: `cam_from_target`, when the view could be initialised.
+    view_pose: Vec<Vec<Option<Pose>>>,
+    excluded: Vec<ExcludedView>,
+}
+
+impl Run<'_> {
+    /// 1. Linear initialisation per camera: intrinsics and one pose per usable view, with the
+    ///    user's fixed values applied.
+    fn initialise(&mut self, fixed_values: &[Vec<(usize, FixValue)>]) -> Result<Start> {
+        let data = &self.data;
+        let n_cams = data.cameras.len();
+        let mut intrinsics = Vec::with_capacity(n_cams);
+        let mut initialisation = Vec::with_capacity(n_cams);
+        let mut view_pose: Vec<Vec<Option<Pose>>> = data
+            .frames
+            .iter()
+            .map(|f| vec![None; f.views.len()])
+            .collect();
+        let mut excluded = Vec::new();
+        for c in 0..n_cams {
+            let info = &data.cameras[c];
+            let start = camera_start(data, c)?;
+            let how = describe_source(&start.source);
+            self.logger.info(format!("camera \"{}\": {how}", info.name));
+            initialisation.push(how);
+            let mut usable = 0;
+            for ((f, v), pose) in start.views {
+                match pose {
+                    Ok(p) => {
+                        view_pose[f][v] = Some(p);
+                        usable += 1;
+                    }
+                    Err(reason) => {
+                        self.logger
+                            .warn(format!("{} excluded: {reason}", data.describe_view(f, v)));
+                        excluded.push(ExcludedView {
+                            frame: f,
+                            view: data.frames[f].views[v].index,
+                            camera: c,
+                            reason,
+                        });
+                    }
                 }
             }
-        }
-        if usable == 0 {
-            return Err(Error::Invalid(format!(
-                "camera \"{}\": none of its views could be initialised",
-                info.name
-            )));
-        }
-        let mut params = params_from_k(
-            setups[c].family,
-            &start.k,
-            info.width,
-            info.height,
-            setups[c].geometry.pixel_size,
-        );
-        for &(i, v) in &fixed_values[c] {
-            if let FixValue::Value(x) = v {
-                params[i] = x;
+            if usable == 0 {
+                return Err(Error::Invalid(format!(
+                    "camera \"{}\": none of its views could be initialised",
+                    info.name
+                )));
             }
+            let setup = &self.setups[c];
+            let mut params = params_from_k(
+                setup.family,
+                &start.k,
+                info.width,
+                info.height,
+                setup.geometry.pixel_size,
+            );
+            for &(i, v) in &fixed_values[c] {
+                if let FixValue::Value(x) = v {
+                    params[i] = x;
+                }
+            }
+            intrinsics.push(params);
         }
-        intrinsics.push(params);
+        Ok(Start {
+            intrinsics,
+            initialisation,
+            view_pose,
+            excluded,
+        })
     }
 
-    // 2. A rig: each camera's own bundle adjustment, then the extrinsics.
-    let mut rig_from_camera = vec![Pose::identity(); n_cams];
-    if n_cams > 1 {
-        for c in 0..n_cams {
-            let mut slot_of_view: Vec<Vec<Option<usize>>> = data
-                .frames
-                .iter()
-                .map(|f| vec![None; f.views.len()])
-                .collect();
-            let mut slot_names = Vec::new();
-            let mut poses = Vec::new();
-            for (f, frame) in data.frames.iter().enumerate() {
-                for (v, view) in frame.views.iter().enumerate() {
-                    if let (true, Some(p)) = (view.camera == c, view_pose[f][v]) {
-                        slot_of_view[f][v] = Some(poses.len());
-                        slot_names.push(format!(
-                            "frame \"{}\" camera \"{}\" cam_from_target",
-                            frame.id, data.cameras[c].name
-                        ));
-                        poses.push(p);
-                    }
-                }
-            }
-            let layout = Layout {
-                slot_of_view,
-                slot_names,
-                joint: false,
-            };
-            let mut state = FitState {
-                intrinsics: intrinsics.clone(),
-                rig_from_camera: vec![Pose::identity(); n_cams],
-                poses,
-            };
-            let staged = fit(
-                &data,
-                &without_distortion(&setups),
-                &layout,
-                &mut state,
-                loss,
-                &sopt,
-            )
-            .and_then(|a| {
-                add_totals(&mut totals, &a.report);
-                fit(&data, &setups, &layout, &mut state, loss, &sopt)
-            });
-            match staged {
-                Ok(out) => {
-                    add_totals(&mut totals, &out.report);
-                    intrinsics[c] = state.intrinsics[c].clone();
-                    for (f, row) in layout.slot_of_view.iter().enumerate() {
-                        for (v, s) in row.iter().enumerate() {
-                            if let Some(s) = s {
-                                view_pose[f][v] = Some(state.poses[*s]);
-                            }
-                        }
-                    }
-                    logger.info(format!(
-                        "camera \"{}\": own calibration RMS {:.4} px over {} views",
-                        data.cameras[c].name,
-                        out.report.final_rms,
-                        layout.slot_names.len()
-                    ));
-                }
-                Err(e) => logger.warn(format!(
-                    "camera \"{}\": its own calibration failed ({e}); the rig starts from the \
-                     linear estimate",
-                    data.cameras[c].name
-                )),
-            }
+    /// 2. For a rig, each camera's own bundle adjustment (refining its intrinsics and view
+    ///    poses in `start`), then the initial `rig_from_camera` of each camera; identities for
+    ///    a single camera.
+    fn initial_rig(&mut self, start: &mut Start) -> Result<Vec<Pose>> {
+        let n_cams = self.data.cameras.len();
+        let mut rig_from_camera = vec![Pose::identity(); n_cams];
+        if n_cams == 1 {
+            return Ok(rig_from_camera);
         }
+        for c in 0..n_cams {
+            self.own_calibration(c, start);
+        }
+        let data = &self.data;
         let per_camera: Vec<Vec<Option<Pose>>> = data
             .frames
             .iter()
@@ -616,7 +625,7 @@ pub fn calibrate_with_log(
                 let mut row = vec![None; n_cams];
                 for (v, view) in frame.views.iter().enumerate() {
                     if row[view.camera].is_none() {
-                        row[view.camera] = view_pose[f][v];
+                        row[view.camera] = start.view_pose[f][v];
                     }
                 }
                 row
@@ -626,7 +635,7 @@ pub fn calibrate_with_log(
         for p in place_cameras(&per_camera, data.reference, &names)? {
             rig_from_camera[p.camera] = p.average.pose;
             if let Some(from) = p.from {
-                logger.info(format!(
+                self.logger.info(format!(
                     "camera \"{}\": initial rig_from_camera from {} frame{} shared with \"{}\" \
                      ({} discarded as outliers): baseline {:.6}, rotation {:.4}°",
                     names[p.camera],
@@ -643,179 +652,310 @@ pub fn calibrate_with_log(
                 ));
             }
         }
+        Ok(rig_from_camera)
     }
 
-    // 3. The joint layout: one target pose per frame.
-    let mut slot_of_view: Vec<Vec<Option<usize>>> = data
-        .frames
-        .iter()
-        .map(|f| vec![None; f.views.len()])
-        .collect();
-    let mut slot_names = Vec::new();
-    let mut poses = Vec::new();
-    let mut slot_of_frame = vec![None; data.frames.len()];
-    for (f, frame) in data.frames.iter().enumerate() {
-        // The reference camera's view first, else the first usable view.
-        let mut order: Vec<usize> = (0..frame.views.len()).collect();
-        order.sort_by_key(|&v| frame.views[v].camera != data.reference);
-        let Some(v0) = order.into_iter().find(|&v| view_pose[f][v].is_some()) else {
-            logger.warn(format!(
-                "frame \"{}\" excluded: none of its views could be used",
-                frame.id
-            ));
-            continue;
-        };
-        let (c0, p0) = (frame.views[v0].camera, view_pose[f][v0]);
-        let Some(p0) = p0 else { continue };
-        let s = poses.len();
-        poses.push(rig_from_camera[c0] * p0);
-        slot_names.push(format!("frame \"{}\" rig_from_target", frame.id));
-        slot_of_frame[f] = Some(s);
-        for v in 0..frame.views.len() {
-            if view_pose[f][v].is_some() {
-                slot_of_view[f][v] = Some(s);
-            }
-        }
-    }
-    let layout = Layout {
-        slot_of_view,
-        slot_names,
-        joint: true,
-    };
-    let mut state = FitState {
-        intrinsics,
-        rig_from_camera,
-        poses,
-    };
-
-    // 4. The joint fit (a first stage without distortion for a single camera).
-    if n_cams == 1 {
-        let first = fit(
-            &data,
-            &without_distortion(&setups),
-            &layout,
-            &mut state,
-            loss,
-            &sopt,
-        )?;
-        add_totals(&mut totals, &first.report);
-        totals.initial_cost = first.report.initial_cost;
-        totals.initial_rms_px = first.report.initial_rms;
-    }
-    let mut selection = Vec::new();
-    let mut fallback = RANK_FALLBACK.iter();
-    let current = loop {
-        let mut trial = state.clone();
-        match fit(&data, &setups, &layout, &mut trial, loss, &sopt) {
-            Ok(out) => {
-                state = trial;
-                break out;
-            }
-            Err(Error::RankDeficient(msg)) if auto.iter().any(|&a| a) => {
-                let Some(&term) = fallback.next() else {
-                    return Err(Error::RankDeficient(msg));
-                };
-                for c in (0..n_cams).filter(|&c| auto[c]) {
-                    if !setups[c].spec.distortion[term] {
-                        continue;
-                    }
-                    setups[c].spec.distortion[term] = false;
-                    let name = format!(
-                        "{}.{}",
-                        data.cameras[c].name,
-                        setups[c].family.distortion_name(term)
-                    );
-                    let reason = format!("removed: the model with it is rank deficient ({msg})");
-                    logger.info(format!("model selection: {name} {reason}"));
-                    selection.push(SelectionStep {
-                        camera: c,
-                        parameter: name,
-                        removed: true,
-                        reason,
-                        t: f64::NAN,
-                        max_correlation: None,
-                        f: None,
-                        p: None,
-                    });
+    /// Camera `c`'s own bundle adjustment (without, then with distortion) from the linear
+    /// start; on failure a warning, and the rig starts from the linear estimate.
+    fn own_calibration(&mut self, c: usize, start: &mut Start) {
+        let data = &self.data;
+        let n_cams = data.cameras.len();
+        let mut slot_of_view: Vec<Vec<Option<usize>>> = data
+            .frames
+            .iter()
+            .map(|f| vec![None; f.views.len()])
+            .collect();
+        let mut slot_names = Vec::new();
+        let mut poses = Vec::new();
+        for (f, frame) in data.frames.iter().enumerate() {
+            for (v, view) in frame.views.iter().enumerate() {
+                if let (true, Some(p)) = (view.camera == c, start.view_pose[f][v]) {
+                    slot_of_view[f][v] = Some(poses.len());
+                    slot_names.push(format!(
+                        "frame \"{}\" camera \"{}\" cam_from_target",
+                        frame.id, data.cameras[c].name
+                    ));
+                    poses.push(p);
                 }
             }
-            Err(e) => return Err(e),
         }
-    };
-    add_totals(&mut totals, &current.report);
-    if n_cams > 1 {
-        totals.initial_cost = current.report.initial_cost;
-        totals.initial_rms_px = current.report.initial_rms;
-    }
-
-    // 5. Model selection.
-    let current = if auto.iter().any(|&a| a) {
-        let before = selection.len();
-        let (out, steps) = select(
-            &data,
-            &mut setups,
+        let layout = Layout {
+            slot_of_view,
+            slot_names,
+            joint: false,
+        };
+        let mut state = FitState {
+            intrinsics: start.intrinsics.clone(),
+            rig_from_camera: vec![Pose::identity(); n_cams],
+            poses,
+        };
+        let (loss, sopt, totals) = (self.options.loss, &self.sopt, &mut self.totals);
+        let staged = fit(
+            data,
+            &without_distortion(&self.setups),
             &layout,
             &mut state,
-            current,
             loss,
-            &sopt,
+            sopt,
+        )
+        .and_then(|a| {
+            add_totals(totals, &a.report);
+            fit(data, &self.setups, &layout, &mut state, loss, sopt)
+        });
+        match staged {
+            Ok(out) => {
+                add_totals(&mut self.totals, &out.report);
+                start.intrinsics[c] = state.intrinsics[c].clone();
+                for (f, row) in layout.slot_of_view.iter().enumerate() {
+                    for (v, s) in row.iter().enumerate() {
+                        if let Some(s) = s {
+                            start.view_pose[f][v] = Some(state.poses[*s]);
+                        }
+                    }
+                }
+                self.logger.info(format!(
+                    "camera \"{}\": own calibration RMS {:.4} px over {} views",
+                    data.cameras[c].name,
+                    out.report.final_rms,
+                    layout.slot_names.len()
+                ));
+            }
+            Err(e) => self.logger.warn(format!(
+                "camera \"{}\": its own calibration failed ({e}); the rig starts from the \
+                 linear estimate",
+                data.cameras[c].name
+            )),
+        }
+    }
+
+    /// 3. The joint layout: one `rig_from_target` per frame, from the reference camera's view
+    ///    (else the first usable one); a frame without a usable view is excluded.
+    fn joint_layout(
+        &mut self,
+        view_pose: &[Vec<Option<Pose>>],
+        rig_from_camera: Vec<Pose>,
+        intrinsics: Vec<Vec<f64>>,
+    ) -> (Layout, FitState) {
+        let data = &self.data;
+        let mut slot_of_view: Vec<Vec<Option<usize>>> = data
+            .frames
+            .iter()
+            .map(|f| vec![None; f.views.len()])
+            .collect();
+        let mut slot_names = Vec::new();
+        let mut poses = Vec::new();
+        for (f, frame) in data.frames.iter().enumerate() {
+            // The reference camera's view first, else the first usable view.
+            let mut order: Vec<usize> = (0..frame.views.len()).collect();
+            order.sort_by_key(|&v| frame.views[v].camera != data.reference);
+            let Some(v0) = order.into_iter().find(|&v| view_pose[f][v].is_some()) else {
+                self.logger.warn(format!(
+                    "frame \"{}\" excluded: none of its views could be used",
+                    frame.id
+                ));
+                continue;
+            };
+            let (c0, p0) = (frame.views[v0].camera, view_pose[f][v0]);
+            let Some(p0) = p0 else { continue };
+            let s = poses.len();
+            poses.push(rig_from_camera[c0] * p0);
+            slot_names.push(format!("frame \"{}\" rig_from_target", frame.id));
+            for v in 0..frame.views.len() {
+                if view_pose[f][v].is_some() {
+                    slot_of_view[f][v] = Some(s);
+                }
+            }
+        }
+        let layout = Layout {
+            slot_of_view,
+            slot_names,
+            joint: true,
+        };
+        let state = FitState {
+            intrinsics,
+            rig_from_camera,
+            poses,
+        };
+        (layout, state)
+    }
+
+    /// 4. The joint fit (a first stage without distortion for a single camera). While the
+    ///    full model is rank deficient and a camera selects its model, the next term of
+    ///    [`RANK_FALLBACK`] is dropped from those cameras (recorded in `selection`).
+    fn joint_fit(
+        &mut self,
+        layout: &Layout,
+        state: &mut FitState,
+        selection: &mut Vec<SelectionStep>,
+    ) -> Result<FitOutcome> {
+        let (data, loss, n_cams) = (&self.data, self.options.loss, self.data.cameras.len());
+        if n_cams == 1 {
+            let first = fit(
+                data,
+                &without_distortion(&self.setups),
+                layout,
+                state,
+                loss,
+                &self.sopt,
+            )?;
+            add_totals(&mut self.totals, &first.report);
+            self.totals.initial_cost = first.report.initial_cost;
+            self.totals.initial_rms_px = first.report.initial_rms;
+        }
+        let mut fallback = RANK_FALLBACK.iter();
+        let current = loop {
+            let mut trial = state.clone();
+            match fit(data, &self.setups, layout, &mut trial, loss, &self.sopt) {
+                Ok(out) => {
+                    *state = trial;
+                    break out;
+                }
+                Err(Error::RankDeficient(msg)) if self.auto.iter().any(|&a| a) => {
+                    let Some(&term) = fallback.next() else {
+                        return Err(Error::RankDeficient(msg));
+                    };
+                    for c in (0..n_cams).filter(|&c| self.auto[c]) {
+                        let setup = &mut self.setups[c];
+                        if !setup.spec.distortion[term] {
+                            continue;
+                        }
+                        setup.spec.distortion[term] = false;
+                        let name = format!(
+                            "{}.{}",
+                            data.cameras[c].name,
+                            setup.family.distortion_name(term)
+                        );
+                        let reason =
+                            format!("removed: the model with it is rank deficient ({msg})");
+                        self.logger
+                            .info(format!("model selection: {name} {reason}"));
+                        selection.push(SelectionStep {
+                            camera: c,
+                            parameter: name,
+                            removed: true,
+                            reason,
+                            t: f64::NAN,
+                            max_correlation: None,
+                            f: None,
+                            p: None,
+                        });
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        };
+        add_totals(&mut self.totals, &current.report);
+        if n_cams > 1 {
+            self.totals.initial_cost = current.report.initial_cost;
+            self.totals.initial_rms_px = current.report.initial_rms;
+        }
+        Ok(current)
+    }
+
+    /// 5. Model selection on the cameras that select their model (see [`super::select`]).
+    fn select_model(
+        &mut self,
+        layout: &Layout,
+        state: &mut FitState,
+        current: FitOutcome,
+        selection: &mut Vec<SelectionStep>,
+    ) -> Result<FitOutcome> {
+        if !self.auto.iter().any(|&a| a) {
+            return Ok(current);
+        }
+        let before = selection.len();
+        let (out, steps) = select(
+            &self.data,
+            &mut self.setups,
+            layout,
+            state,
+            current,
+            self.options.loss,
+            &self.sopt,
             &SelectionOptions {
-                significance: options.significance,
-                redundant_correlation: options.redundant_correlation,
+                significance: self.options.significance,
+                redundant_correlation: self.options.redundant_correlation,
             },
         )?;
         for s in &steps {
-            logger.info(format!("model selection: {} {}", s.parameter, s.reason));
+            self.logger
+                .info(format!("model selection: {} {}", s.parameter, s.reason));
         }
         selection.extend(steps);
         let solves = selection[before..].iter().filter(|s| s.f.is_some()).count();
-        totals.solves += solves;
-        for c in (0..n_cams).filter(|&c| auto[c]) {
-            logger.info(format!(
+        self.totals.solves += solves;
+        for c in (0..self.data.cameras.len()).filter(|&c| self.auto[c]) {
+            self.logger.info(format!(
                 "camera \"{}\": selected model {}",
-                data.cameras[c].name,
-                setups[c].spec.spec_string()
+                self.data.cameras[c].name,
+                self.setups[c].spec.spec_string()
             ));
         }
-        out
-    } else {
-        current
-    };
-    finish(
-        data,
-        setups,
-        layout,
-        state,
-        current,
-        selection,
-        excluded,
-        logger,
-        totals,
-        t0,
-        options,
-        initialisation,
-        &sopt,
-    )
+        Ok(out)
+    }
+
+    /// 6. The checks of the final solve, the statistics, their warnings and the result.
+    fn finish(
+        mut self,
+        layout: Layout,
+        state: FitState,
+        current: FitOutcome,
+        selection: Vec<SelectionStep>,
+        excluded: Vec<ExcludedView>,
+        initialisation: Vec<String>,
+    ) -> Result<Calibrated> {
+        let options = self.options;
+        let report = current.report.clone();
+        check_final_solve(&mut self.logger, &report)?;
+        let models = camera_models(&self.data, &self.setups, &state)?;
+        let quality = assess(
+            &self.data,
+            &self.setups,
+            &models,
+            &layout,
+            &state,
+            &current,
+            &self.sopt,
+            options.correlation_warning,
+        )?;
+        let rms_px = rms_of(&quality.residuals, |_| true).unwrap_or(f64::NAN);
+        warn_about_quality(&mut self.logger, &quality, report.parameters, options);
+        let cameras = camera_results(
+            &self.data,
+            &self.setups,
+            &models,
+            &layout,
+            &state,
+            &quality,
+            initialisation,
+        );
+        let frames = frame_results(&self.data, &layout, &state, &quality);
+        let mut result = Calibrated {
+            data: self.data,
+            layout,
+            cameras,
+            frames,
+            quality,
+            selection,
+            excluded,
+            warnings: Vec::new(),
+            notes: Vec::new(),
+            report,
+            totals: Totals::default(),
+            rms_px,
+            options: options.clone(),
+        };
+        warn_about_outlier_views(&mut self.logger, &result, rms_px);
+        self.totals.wall_s = self.t0.elapsed().as_secs_f64();
+        result.totals = self.totals;
+        result.warnings = self.logger.warnings;
+        result.notes = self.logger.notes;
+        Ok(result)
+    }
 }
 
-/// Statistics, warnings and the result.
-#[allow(clippy::too_many_arguments)]
-fn finish(
-    data: CalibrationData,
-    setups: Vec<CameraSetup>,
-    layout: Layout,
-    state: FitState,
-    current: FitOutcome,
-    selection: Vec<SelectionStep>,
-    excluded: Vec<ExcludedView>,
-    mut logger: Logger<'_>,
-    mut totals: Totals,
-    t0: Instant,
-    options: &CalibrateOptions,
-    initialisation: Vec<String>,
-    sopt: &SolveOptions,
-) -> Result<Calibrated> {
-    let report = current.report.clone();
+/// A failed or diverged final solve is an error; one stopped by the iteration limit a warning.
+fn check_final_solve(logger: &mut Logger<'_>, report: &SolveReport) -> Result<()> {
     match report.termination {
         Termination::Failed => {
             return Err(Error::Numerical(format!(
@@ -834,11 +974,20 @@ fn finish(
             "the calibration diverged: the final cost is not finite".into(),
         ));
     }
+    Ok(())
+}
+
+/// The camera models at the fitted intrinsics.
+fn camera_models(
+    data: &CalibrationData,
+    setups: &[CameraSetup],
+    state: &FitState,
+) -> Result<Vec<Camera>> {
     let n_cams = data.cameras.len();
-    let mut cameras_models = Vec::with_capacity(n_cams);
+    let mut models = Vec::with_capacity(n_cams);
     for c in 0..n_cams {
         let info = &data.cameras[c];
-        cameras_models.push(Camera::from_name_and_params(
+        models.push(Camera::from_name_and_params(
             setups[c].family.name(),
             &state.intrinsics[c],
             info.width,
@@ -846,17 +995,16 @@ fn finish(
             Some(setups[c].geometry.pixel_size),
         )?);
     }
-    let quality = assess(
-        &data,
-        &setups,
-        &cameras_models,
-        &layout,
-        &state,
-        &current,
-        sopt,
-        options.correlation_warning,
-    )?;
-    let rms_px = rms_of(&quality.residuals, |_| true).unwrap_or(f64::NAN);
+    Ok(models)
+}
+
+/// Warnings on the conditioning, the numerical rank and the high correlations.
+fn warn_about_quality(
+    logger: &mut Logger<'_>,
+    quality: &Quality,
+    parameters: usize,
+    options: &CalibrateOptions,
+) {
     if let Some(cond) = quality.condition_number
         && cond > options.condition_warning
     {
@@ -867,11 +1015,10 @@ fn finish(
         ));
     }
     if let Some(rank) = quality.rank
-        && rank < report.parameters
+        && rank < parameters
     {
         logger.warn(format!(
-            "the normal matrix has numerical rank {rank} < {} parameters",
-            report.parameters
+            "the normal matrix has numerical rank {rank} < {parameters} parameters"
         ));
     }
     for (a, b, rho) in &quality.correlations {
@@ -880,9 +1027,20 @@ fn finish(
             options.correlation_warning
         ));
     }
-    let mut cameras = Vec::with_capacity(n_cams);
-    for c in 0..n_cams {
-        let info = &data.cameras[c];
+}
+
+/// Per camera: the model, its uncertainty, its extrinsics and its share of the data.
+fn camera_results(
+    data: &CalibrationData,
+    setups: &[CameraSetup],
+    models: &[Camera],
+    layout: &Layout,
+    state: &FitState,
+    quality: &Quality,
+    initialisation: Vec<String>,
+) -> Vec<CameraResult> {
+    let mut cameras = Vec::with_capacity(data.cameras.len());
+    for (c, (info, how)) in data.cameras.iter().zip(initialisation).enumerate() {
         let cov = quality.extrinsics_cov[c].clone();
         let (baseline, rotation_rad) = match &cov {
             Some(cov) => {
@@ -906,7 +1064,7 @@ fn finish(
             width: info.width,
             height: info.height,
             setup: setups[c].clone(),
-            camera: cameras_models[c],
+            camera: models[c],
             std: quality.intrinsics_std[c].clone(),
             rig_from_camera: state.rig_from_camera[c],
             extrinsics_cov: cov,
@@ -915,9 +1073,19 @@ fn finish(
             rms_px: rms_of(&quality.residuals, |r| r.camera == c),
             points,
             views,
-            initialisation: initialisation[c].clone(),
+            initialisation: how,
         });
     }
+    cameras
+}
+
+/// Per frame: its target pose, the pose's uncertainty and its RMS.
+fn frame_results(
+    data: &CalibrationData,
+    layout: &Layout,
+    state: &FitState,
+    quality: &Quality,
+) -> Vec<FrameResult> {
     let mut frames = Vec::with_capacity(data.frames.len());
     for (f, frame) in data.frames.iter().enumerate() {
         let slot = layout.slot_of_view[f].iter().flatten().next().copied();
@@ -928,23 +1096,13 @@ fn finish(
             rms_px: rms_of(&quality.residuals, |r| r.frame == f),
         });
     }
-    let mut result = Calibrated {
-        data,
-        layout,
-        cameras,
-        frames,
-        quality,
-        selection,
-        excluded,
-        warnings: Vec::new(),
-        notes: Vec::new(),
-        report,
-        totals: Totals::default(),
-        rms_px,
-        options: options.clone(),
-    };
+    frames
+}
+
+/// A warning for each view whose RMS exceeds `outlier_view_factor ×` the overall RMS.
+fn warn_about_outlier_views(logger: &mut Logger<'_>, result: &Calibrated, rms_px: f64) {
     for s in result.view_stats() {
-        if s.rms_px > options.outlier_view_factor * rms_px {
+        if s.rms_px > result.options.outlier_view_factor * rms_px {
             let msg = format!(
                 "{}: RMS {:.3} px is {:.1} × the overall {:.3} px (an outlier view?)",
                 describe_view_by_index(&result.data, s.frame, s.view),
@@ -955,11 +1113,6 @@ fn finish(
             logger.warn(msg);
         }
     }
-    totals.wall_s = t0.elapsed().as_secs_f64();
-    result.totals = totals;
-    result.warnings = logger.warnings;
-    result.notes = logger.notes;
-    Ok(result)
 }
 
 /// `frame "01", view 0 (camera "left")` from the view's index in the observations.

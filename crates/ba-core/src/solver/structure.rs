@@ -311,14 +311,23 @@ fn renumber_eliminated(
     }
 }
 
-impl Structure {
-    /// Analyses `problem`. `explicit`: build the full block pattern of `S`.
-    pub(crate) fn build(
-        problem: &Problem,
-        elim: Option<BlockKind>,
-        explicit: bool,
-        threads: usize,
-    ) -> Result<Structure> {
+/// Where each problem block goes and the reduced tangent maps (the first stage of
+/// [`Structure::build`]).
+struct Roles {
+    role: Vec<Role>,
+    maps: Vec<Option<Vec<f64>>>,
+    blk_rdim: Vec<u32>,
+    c_block: Vec<u32>,
+    c_dim: Vec<usize>,
+    e_block: Vec<u32>,
+    e_dim: Vec<usize>,
+}
+
+impl Roles {
+    /// Blocks of kind `elim` with free coordinates are eliminated, the other free blocks form
+    /// the reduced system, in problem order; then the eliminated blocks are renumbered
+    /// ([`renumber_eliminated`]).
+    fn assign(problem: &Problem, elim: Option<BlockKind>) -> Roles {
         let nb = problem.blocks.len();
         let mut role = vec![Role::Fixed; nb];
         let mut maps = Vec::with_capacity(nb);
@@ -342,40 +351,60 @@ impl Structure {
             }
         }
         renumber_eliminated(problem, &mut role, &mut e_block, &mut e_dim);
-        let prefix = |d: &[usize]| {
-            let mut o = Vec::with_capacity(d.len() + 1);
-            let mut s = 0;
-            o.push(0);
-            for x in d {
-                s += x;
-                o.push(s);
-            }
-            o
-        };
-        let c_off = prefix(&c_dim);
-        let e_off = prefix(&e_dim);
-        let e_sq: Vec<usize> = e_dim.iter().map(|d| d * d).collect();
-        let e_moff = prefix(&e_sq);
-        let c_sq: Vec<usize> = c_dim.iter().map(|d| d * d).collect();
-        let c_moff = prefix(&c_sq);
-        let (nc, ne) = (c_block.len(), e_block.len());
-
-        // Loss groups.
-        let mut losses: Vec<Loss> = Vec::new();
-        let mut loss_of = Vec::with_capacity(problem.residuals.len());
-        for r in &problem.residuals {
-            let l = r.options.loss;
-            let idx = match losses.iter().position(|x| *x == l) {
-                Some(i) => i,
-                None => {
-                    losses.push(l);
-                    losses.len() - 1
-                }
-            };
-            loss_of.push(idx as u32);
+        Roles {
+            role,
+            maps,
+            blk_rdim,
+            c_block,
+            c_dim,
+            e_block,
+            e_dim,
         }
+    }
+}
 
-        // Residual order: by eliminated block, then the rest.
+/// `[0, d₀, d₀ + d₁, …]`.
+fn prefix_sums(d: &[usize]) -> Vec<usize> {
+    let mut o = Vec::with_capacity(d.len() + 1);
+    let mut s = 0;
+    o.push(0);
+    for x in d {
+        s += x;
+        o.push(s);
+    }
+    o
+}
+
+/// The distinct losses in order of first use, and each residual's index among them.
+fn loss_groups(problem: &Problem) -> (Vec<Loss>, Vec<u32>) {
+    let mut losses: Vec<Loss> = Vec::new();
+    let mut loss_of = Vec::with_capacity(problem.residuals.len());
+    for r in &problem.residuals {
+        let l = r.options.loss;
+        let idx = match losses.iter().position(|x| *x == l) {
+            Some(i) => i,
+            None => {
+                losses.push(l);
+                losses.len() - 1
+            }
+        };
+        loss_of.push(idx as u32);
+    }
+    (losses, loss_of)
+}
+
+/// The evaluation order of the residuals: by eliminated block, then the rest.
+struct ResidualOrder {
+    /// Per problem residual: its eliminated block, or [`NONE`].
+    e_of_res: Vec<u32>,
+    /// `e_res[j]..e_res[j + 1]`: eliminated block `j`'s positions in `order`.
+    e_res: Vec<usize>,
+    /// Problem residual indices in evaluation order.
+    order: Vec<u32>,
+}
+
+impl ResidualOrder {
+    fn new(problem: &Problem, role: &[Role], ne: usize) -> ResidualOrder {
         let mut e_of_res = Vec::with_capacity(problem.residuals.len());
         for r in &problem.residuals {
             let e = problem.residual_blocks[r.blocks.clone()]
@@ -405,15 +434,22 @@ impl Structure {
             cursor[g] += 1;
         }
         e_res.truncate(ne + 1);
+        ResidualOrder {
+            e_of_res,
+            e_res,
+            order,
+        }
+    }
 
-        // Distinct C blocks per eliminated block.
+    /// The distinct `C` blocks of each eliminated block, sorted, as CSR `(start, cams)`.
+    fn cameras(&self, problem: &Problem, role: &[Role], ne: usize) -> (Vec<usize>, Vec<u32>) {
         let mut e_cams_start = Vec::with_capacity(ne + 1);
         let mut e_cams: Vec<u32> = Vec::new();
         let mut scratch: Vec<u32> = Vec::new();
         for j in 0..ne {
             e_cams_start.push(e_cams.len());
             scratch.clear();
-            for &ri in &order[e_res[j]..e_res[j + 1]] {
+            for &ri in &self.order[self.e_res[j]..self.e_res[j + 1]] {
                 let r = &problem.residuals[ri as usize];
                 for b in &problem.residual_blocks[r.blocks.clone()] {
                     if let Role::C(c) = role[b.0 as usize] {
@@ -426,16 +462,35 @@ impl Structure {
             e_cams.extend_from_slice(&scratch);
         }
         e_cams_start.push(e_cams.len());
+        (e_cams_start, e_cams)
+    }
+}
 
-        // Residual entries, slots, Jacobian offsets.
-        let mut res = Vec::with_capacity(order.len());
+/// The residual entries, their slots and Jacobian offsets, and the number of rows.
+struct ResidualLayout {
+    res: Vec<ResEntry>,
+    slots: Vec<Slot>,
+    jac: Vec<usize>,
+    n_rows: usize,
+}
+
+impl ResidualLayout {
+    fn new(
+        problem: &Problem,
+        roles: &Roles,
+        order: &ResidualOrder,
+        (e_cams_start, e_cams): (&[usize], &[u32]),
+        loss_of: &[u32],
+    ) -> ResidualLayout {
+        let (role, blk_rdim) = (&roles.role, &roles.blk_rdim);
+        let mut res = Vec::with_capacity(order.order.len());
         let mut slots = Vec::with_capacity(problem.residual_blocks.len());
-        let mut jac = Vec::with_capacity(order.len() + 1);
+        let mut jac = Vec::with_capacity(order.order.len() + 1);
         let (mut row, mut joff) = (0usize, 0usize);
-        for &ri in &order {
+        for &ri in &order.order {
             let r = &problem.residuals[ri as usize];
             let dim = r.dim;
-            let e = e_of_res[ri as usize];
+            let e = order.e_of_res[ri as usize];
             let cams = if e == NONE {
                 &e_cams[0..0]
             } else {
@@ -480,7 +535,40 @@ impl Structure {
             row += dim;
         }
         jac.push(joff);
+        ResidualLayout {
+            res,
+            slots,
+            jac,
+            n_rows: row,
+        }
+    }
+}
 
+impl Structure {
+    /// Analyses `problem`. `explicit`: build the full block pattern of `S`.
+    pub(crate) fn build(
+        problem: &Problem,
+        elim: Option<BlockKind>,
+        explicit: bool,
+        threads: usize,
+    ) -> Result<Structure> {
+        let roles = Roles::assign(problem, elim);
+        let (nc, ne) = (roles.c_block.len(), roles.e_block.len());
+        let squares = |d: &[usize]| d.iter().map(|d| d * d).collect::<Vec<usize>>();
+        let (losses, loss_of) = loss_groups(problem);
+        let order = ResidualOrder::new(problem, &roles.role, ne);
+        let (e_cams_start, e_cams) = order.cameras(problem, &roles.role, ne);
+        let layout =
+            ResidualLayout::new(problem, &roles, &order, (&e_cams_start, &e_cams), &loss_of);
+        let Roles {
+            role,
+            maps,
+            blk_rdim,
+            c_block,
+            c_dim,
+            e_block,
+            e_dim,
+        } = roles;
         let mut st = Structure {
             role,
             maps,
@@ -488,21 +576,21 @@ impl Structure {
             blk_len: problem.blocks.iter().map(|b| b.ambient as u32).collect(),
             blk_tangent: problem.blocks.iter().map(|b| b.tangent as u32).collect(),
             blk_rdim,
+            c_off: prefix_sums(&c_dim),
+            c_moff: prefix_sums(&squares(&c_dim)),
             c_block,
             c_dim,
-            c_off,
-            c_moff,
             nc,
+            e_off: prefix_sums(&e_dim),
+            e_moff: prefix_sums(&squares(&e_dim)),
             e_block,
             e_dim,
-            e_off,
-            e_moff,
             ne,
-            res,
-            slots,
-            jac,
-            e_res,
-            n_rows: row,
+            res: layout.res,
+            slots: layout.slots,
+            jac: layout.jac,
+            e_res: order.e_res,
+            n_rows: layout.n_rows,
             losses,
             e_cams_start,
             e_cams,
