@@ -38,6 +38,7 @@ pub(crate) mod linear;
 pub(crate) mod lm;
 pub mod loss;
 pub mod manifold;
+pub(crate) mod normal;
 pub mod options;
 pub mod problem;
 mod rank;

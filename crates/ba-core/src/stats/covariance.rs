@@ -22,12 +22,7 @@
 // Index loops over small dense blocks read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-use crate::solver::evaluate::evaluate;
-use crate::solver::linear::Direct;
-use crate::solver::lm::resolve_threads;
-use crate::solver::schur::{build, damp_eliminated, eliminated_blocks};
-use crate::solver::structure::{NONE, Role, Structure, eliminated_kind};
-use crate::solver::system::{Damping, System};
+use crate::solver::normal::{NormalEquations, Place, dense_normal_matrix};
 use crate::solver::{BlockId, Problem, SolveOptions};
 use crate::{Error, Result};
 use nalgebra::DMatrix;
@@ -95,116 +90,6 @@ impl Covariance {
     }
 }
 
-struct Prepared {
-    st: Structure,
-    sys: System,
-    jac: Vec<f64>,
-    direct: Option<Direct>,
-    sigma0_squared: f64,
-    redundancy: usize,
-}
-
-fn prepare(problem: &Problem, options: &SolveOptions) -> Result<Prepared> {
-    let threads = resolve_threads(options.threads);
-    let elim = eliminated_kind(problem, &options.elimination)?;
-    let st = Structure::build(problem, elim, true, threads)?;
-    let mut r = vec![0.0; st.n_rows];
-    let mut jac = vec![0.0; st.jac[st.res.len()]];
-    let sums = evaluate(problem, &st, &problem.values, Some((&mut r, &mut jac)));
-    if !sums.ok {
-        return Err(Error::Numerical(
-            "residuals cannot be evaluated at the current point".into(),
-        ));
-    }
-    let n = st.nc_scalar() + st.ne_scalar();
-    if st.n_rows <= n {
-        return Err(Error::Invalid(format!(
-            "no redundancy: {} residuals for {n} free parameters",
-            st.n_rows
-        )));
-    }
-    let redundancy = st.n_rows - n;
-    let sigma0_squared = 2.0 * sums.cost / redundancy as f64;
-    let mut sys = System::new(&st);
-    eliminated_blocks(&st, &r, &jac, &mut sys);
-    if !damp_eliminated(&st, &mut sys, Damping::NONE) {
-        return Err(Error::RankDeficient(
-            "an eliminated block is not determined: no covariance".into(),
-        ));
-    }
-    build(&st, &r, &jac, &mut sys, Damping::NONE);
-    let direct = if st.nc == 0 {
-        None
-    } else {
-        let mut d = if st.nc_scalar() <= options.dense_max_dim {
-            Direct::dense(&st, threads)
-        } else {
-            Direct::sparse(&st, threads).map_err(Error::Numerical)?
-        };
-        if !d.factor(&st, &sys.s, None) {
-            return Err(Error::RankDeficient(
-                "the reduced normal matrix is singular: no covariance".into(),
-            ));
-        }
-        Some(d)
-    };
-    Ok(Prepared {
-        st,
-        sys,
-        jac,
-        direct,
-        sigma0_squared,
-        redundancy,
-    })
-}
-
-/// `W_j` (stacked over the block's cameras, `Σ c_dim × e_dim`, row-major per camera).
-fn w_blocks(st: &Structure, jac: &[f64], j: usize) -> Vec<f64> {
-    let ed = st.e_dim[j];
-    let cams = st.cams_of(j);
-    let mut woff = Vec::with_capacity(cams.len());
-    let mut n = 0;
-    for &c in cams {
-        woff.push(n);
-        n += st.c_dim[c as usize] * ed;
-    }
-    let mut w = vec![0.0; n];
-    for k in st.e_res[j]..st.e_res[j + 1] {
-        let e = &st.res[k];
-        let dim = e.dim as usize;
-        let ej = &jac[e.e_jac..e.e_jac + dim * ed];
-        for s in st.slots_of(k) {
-            if s.c == NONE {
-                continue;
-            }
-            let cd = s.rdim as usize;
-            let f = &jac[s.jac..s.jac + dim * cd];
-            let o = woff[s.epos as usize];
-            for row in 0..dim {
-                for p in 0..cd {
-                    for m in 0..ed {
-                        w[o + p * ed + m] += f[row * cd + p] * ej[row * ed + m];
-                    }
-                }
-            }
-        }
-    }
-    w
-}
-
-/// Maps a reduced covariance of block `b` to its natural tangent coordinates.
-fn to_natural(st: &Structure, b: usize, red: &DMatrix<f64>) -> DMatrix<f64> {
-    match &st.maps[b] {
-        None => red.clone(),
-        Some(a) => {
-            let n = st.blk_tangent[b] as usize;
-            let k = red.nrows();
-            let a = DMatrix::from_row_slice(n, k, a);
-            &a * red * a.transpose()
-        }
-    }
-}
-
 /// Marginal covariances of `blocks` and the joint covariance of those not eliminated, at the
 /// problem's current values (call after [`crate::solver::solve`]). Fixed blocks get a zero
 /// matrix. Uses `options.elimination`, `dense_max_dim` and `threads`.
@@ -216,62 +101,49 @@ pub fn marginals(
     for b in blocks {
         problem.block(*b)?;
     }
-    let prep = prepare(problem, options)?;
-    let st = &prep.st;
-    let jac = &prep.jac;
-    let s2 = prep.sigma0_squared;
-    let ncs = st.nc_scalar();
-    let solve_cols = |cols: &mut DMatrix<f64>| {
-        if let Some(d) = &prep.direct {
-            for mut c in cols.column_iter_mut() {
-                d.solve(c.as_mut_slice());
-            }
-        }
-    };
+    let normal = NormalEquations::at(problem, options)?;
+    let s2 = normal.sigma0_squared;
+    let ncs = normal.reduced_dim();
     // Joint covariance of the C-side blocks.
     let mut joint_blocks = Vec::new();
     let mut joint_offsets = vec![0];
     let mut red_cols = Vec::new();
     for b in blocks {
-        if let Role::C(c) = st.role[b.0 as usize] {
+        if let Place::Reduced { offset, dim } = normal.place(*b) {
             joint_blocks.push(*b);
-            let c = c as usize;
-            red_cols.push(c);
+            red_cols.push((offset, dim));
         }
     }
-    let red_n: usize = red_cols.iter().map(|&c| st.c_dim[c]).sum();
+    let red_n: usize = red_cols.iter().map(|&(_, dim)| dim).sum();
     let mut rhs = DMatrix::zeros(ncs, red_n);
     let mut col = 0;
-    for &c in &red_cols {
-        for q in 0..st.c_dim[c] {
-            rhs[(st.c_off[c] + q, col)] = 1.0;
+    for &(offset, dim) in &red_cols {
+        for q in 0..dim {
+            rhs[(offset + q, col)] = 1.0;
             col += 1;
         }
     }
-    solve_cols(&mut rhs);
+    normal.solve_columns(&mut rhs);
     let mut red_joint = DMatrix::zeros(red_n, red_n);
     let mut ri = 0;
-    for &ci in &red_cols {
-        for p in 0..st.c_dim[ci] {
+    for &(offset, dim) in &red_cols {
+        for p in 0..dim {
             for (cj_col, v) in red_joint.row_mut(ri).iter_mut().enumerate() {
-                *v = rhs[(st.c_off[ci] + p, cj_col)] * s2;
+                *v = rhs[(offset + p, cj_col)] * s2;
             }
             ri += 1;
         }
     }
     // Natural-coordinate joint: block-diagonal map.
-    let nat_dims: Vec<usize> = joint_blocks
+    let maps: Vec<_> = joint_blocks
         .iter()
-        .map(|b| st.blk_tangent[b.0 as usize] as usize)
+        .map(|b| normal.tangent_map(*b))
         .collect();
-    let nat_n: usize = nat_dims.iter().sum();
+    let nat_n: usize = maps.iter().map(|&(n, _, _)| n).sum();
     let mut a_all = DMatrix::zeros(nat_n, red_n);
     let (mut ro, mut co) = (0, 0);
-    for (k, b) in joint_blocks.iter().enumerate() {
-        let bi = b.0 as usize;
-        let kd = st.blk_rdim[bi] as usize;
-        let n = nat_dims[k];
-        match &st.maps[bi] {
+    for &(n, kd, map) in &maps {
+        match map {
             None => {
                 for i in 0..n {
                     a_all[(ro + i, co + i)] = 1.0;
@@ -294,10 +166,10 @@ pub fn marginals(
     // Dense S⁻¹ for eliminated blocks when affordable.
     let wants_e = blocks
         .iter()
-        .any(|b| matches!(st.role[b.0 as usize], Role::E(_)));
+        .any(|b| matches!(normal.place(*b), Place::Eliminated(_)));
     let s_inv = if wants_e && ncs > 0 && ncs <= DENSE_INVERSE_MAX {
         let mut id = DMatrix::identity(ncs, ncs);
-        solve_cols(&mut id);
+        normal.solve_columns(&mut id);
         Some(id)
     } else {
         None
@@ -305,48 +177,26 @@ pub fn marginals(
     let mut out_blocks = Vec::with_capacity(blocks.len());
     let mut jk = 0;
     for b in blocks {
-        let bi = b.0 as usize;
-        let m = match st.role[bi] {
-            Role::Fixed => {
-                let n = st.blk_tangent[bi] as usize;
-                DMatrix::zeros(n, n)
-            }
-            Role::C(_) => {
+        let m = match normal.place(*b) {
+            Place::Fixed { tangent } => DMatrix::zeros(tangent, tangent),
+            Place::Reduced { .. } => {
                 let (o0, o1) = (joint_offsets[jk], joint_offsets[jk + 1]);
                 jk += 1;
                 joint.view((o0, o0), (o1 - o0, o1 - o0)).into_owned()
             }
-            Role::E(j) => {
-                let j = j as usize;
-                let ed = st.e_dim[j];
-                let vinv = DMatrix::from_row_slice(
-                    ed,
-                    ed,
-                    &prep.sys.vinv[st.e_moff[j]..st.e_moff[j] + ed * ed],
-                );
-                let cams = st.cams_of(j);
-                let w = w_blocks(st, jac, j);
+            Place::Eliminated(j) => {
                 // Z = W V⁻¹ as an ncs × ed matrix (rows of the block's cameras only).
-                let mut z = DMatrix::zeros(ncs, ed);
-                let mut o = 0;
-                for &c in cams {
-                    let cd = st.c_dim[c as usize];
-                    let wc = DMatrix::from_row_slice(cd, ed, &w[o..o + cd * ed]);
-                    let zc = wc * &vinv;
-                    z.view_mut((st.c_off[c as usize], 0), (cd, ed))
-                        .copy_from(&zc);
-                    o += cd * ed;
-                }
+                let (vinv, z) = normal.eliminated_parts(j);
                 let y = match &s_inv {
                     Some(si) => si * &z,
                     None => {
                         let mut y = z.clone();
-                        solve_cols(&mut y);
+                        normal.solve_columns(&mut y);
                         y
                     }
                 };
                 let red = (&vinv + z.transpose() * y) * s2;
-                to_natural(st, bi, &red)
+                normal.to_natural(*b, &red)
             }
         };
         out_blocks.push(m);
@@ -357,7 +207,7 @@ pub fn marginals(
         joint_offsets,
         joint,
         sigma0_squared: s2,
-        redundancy: prep.redundancy,
+        redundancy: normal.redundancy,
     })
 }
 
@@ -368,37 +218,8 @@ pub fn normal_matrix_condition(
     options: &SolveOptions,
     limit: usize,
 ) -> Result<(f64, usize)> {
-    let st = Structure::build(problem, None, true, resolve_threads(options.threads))?;
-    let n = st.nc_scalar();
-    if n > limit {
-        return Err(Error::Invalid(format!(
-            "{n} free parameters exceed the limit of {limit} for a dense eigen-decomposition"
-        )));
-    }
-    let mut r = vec![0.0; st.n_rows];
-    let mut jac = vec![0.0; st.jac[st.res.len()]];
-    if !evaluate(problem, &st, &problem.values, Some((&mut r, &mut jac))).ok {
-        return Err(Error::Numerical(
-            "residuals cannot be evaluated at the current point".into(),
-        ));
-    }
-    let mut sys = System::new(&st);
-    build(&st, &r, &jac, &mut sys, Damping::NONE);
-    let mut h = faer::Mat::<f64>::zeros(n, n);
-    for b in 0..st.nc {
-        let db = st.c_dim[b];
-        for p in st.s_col_start[b]..st.s_col_start[b + 1] {
-            let a = st.s_rows[p] as usize;
-            let da = st.c_dim[a];
-            for l in 0..db {
-                for rr in 0..da {
-                    let v = sys.s[st.s_off[p] + l * da + rr];
-                    h[(st.c_off[a] + rr, st.c_off[b] + l)] = v;
-                    h[(st.c_off[b] + l, st.c_off[a] + rr)] = v;
-                }
-            }
-        }
-    }
+    let mut h = dense_normal_matrix(problem, options, limit)?;
+    let n = h.nrows();
     let d: Vec<f64> = (0..n).map(|i| h[(i, i)]).collect();
     for i in 0..n {
         for j in 0..n {
