@@ -11,6 +11,7 @@ pub mod calib;
 pub mod camera;
 pub mod conventions;
 pub mod detect;
+pub mod diff;
 pub mod error;
 pub mod geometry;
 pub mod init;

@@ -4,7 +4,7 @@
 //! column-offset and block-placement bugs that per-residual tests cannot see.
 //!
 //! Block by block: for each free block, `δ ↦ [r_i(x ⊞ Aδ)/σ_i]` over the residuals touching it
-//! is differentiated with [`crate::testing::numeric_jacobian_dyn`] (the project's one
+//! is differentiated with [`crate::diff::numeric_jacobian_dyn`] (the project's one
 //! finite-difference helper) at `δ = 0`, so the cost is linear in the problem size. Robust
 //! losses are ignored (the check is about derivatives of the residuals).
 
@@ -15,7 +15,7 @@ use super::evaluate::evaluate;
 use super::loss::Loss;
 use super::problem::{BlockId, MAX_BLOCKS_PER_RESIDUAL, Problem, ResidualId};
 use super::structure::{Role, Structure};
-use crate::testing::{numeric_jacobian_dyn_with_spread, worst_jacobian_entry};
+use crate::diff::{numeric_jacobian_dyn_with_spread, worst_jacobian_entry};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 
@@ -172,7 +172,7 @@ pub fn jacobian_with(problem: &Problem, rel: f64, abs: f64) -> Result<JacobianCh
         // Column scaling: rounding in the differences is relative to the column's magnitude,
         // with a floor at the rounding bound of central differences, 10·ε·max|r|/h (a column
         // far smaller than that is compared on an absolute basis).
-        let noise = 10.0 * f64::EPSILON * f_max / crate::testing::FD_STEP;
+        let noise = 10.0 * f64::EPSILON * f_max / crate::diff::FD_STEP;
         let mut scaled_a = analytic.clone();
         let mut scaled_n = numeric.clone();
         for j in 0..k {

@@ -31,7 +31,6 @@
 //! result for any thread count.
 
 pub mod bal;
-#[cfg(any(test, feature = "testing"))]
 pub mod check;
 pub(crate) mod evaluate;
 pub(crate) mod linear;
