@@ -11,7 +11,8 @@ vehicle scenes with fixed seeds; error cases) once with each binary, each in its
 folder, and compares byte for byte, case by case: the exit code, stdout, stderr and every file
 the case wrote.
 
-Every case runs with the folder as working directory and only relative paths (the fixtures are
+Both binaries run as `bin/bacal` (a symbolic link), since clap names the program in usage
+errors. Every case runs with the folder as working directory and only relative paths (the fixtures are
 copied in), so messages naming files are identical in both folders. Scenes that later cases use
 are simulated by each binary itself (so a change in `simulate` shows in the simulate cases, and
 the later cases still compare like with like).
@@ -47,7 +48,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 # Case name -> why its output changed on purpose (the issue and defect it fixes).
-DELIBERATE: dict[str, str] = {}
+DELIBERATE: dict[str, str] = {
+    "calibrate-error-one-view-stereo-sim": "#15/#16 exit codes: one view that is usable in "
+    "itself but does not determine the intrinsics exits 1 like the mono case (was 2)",
+    "trajectory-sparse-compare": "#15 messages: a rank deficiency without block names no longer "
+    "prints an empty list (`problem:  move` became `problem: move`)",
+}
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')
 NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
@@ -156,6 +162,8 @@ def prepare_inputs(root: Path) -> None:
     (inp / "left-partly-bad.json").write_text(json.dumps(partly))
     stereo = json.loads((REPO / "fixtures/opencv-stereo/observations.json").read_text())
     (inp / "stereo-one.json").write_text(json.dumps(dict(stereo, frames=stereo["frames"][:1])))
+    sim = json.loads((REPO / "fixtures/calibration/stereo/observations.json").read_text())
+    (inp / "sim-stereo-one.json").write_text(json.dumps(dict(sim, frames=sim["frames"][:1])))
     # The reference calibration with its cameras' keys in the other order.
     cal = json.loads((REPO / "fixtures/reconstruct/opencv-stereo-calibration.json").read_text())
     cal["cameras"] = dict(reversed(list(cal["cameras"].items())))
@@ -285,6 +293,7 @@ def cases() -> list:
     add("calibrate-error-one-view-stereo", "calibrate", "inputs/stereo-one.json", "--model", "brown", "--output", "out/err-one-st.json")
     add("calibrate-error-one-view-mono-auto", "calibrate", "inputs/left-one.json", "--output", "out/err-one-auto.json")
     add("calibrate-error-one-view-stereo-auto", "calibrate", "inputs/stereo-one.json", "--output", "out/err-one-st-auto.json")
+    add("calibrate-error-one-view-stereo-sim", "calibrate", "inputs/sim-stereo-one.json", "--output", "out/err-one-sim.json")
     add("calibrate-error-fix-negative-focal", "calibrate", f"{ocv}/left.json", "--fix", "left.fx=-500", "--output", "out/err-negf.json")
     add("calibrate-error-no-input", "calibrate")
     add("calibrate-error-model", "calibrate", f"{ocv}/left.json", "--model", "fisheye")
@@ -393,6 +402,10 @@ def cases() -> list:
 def run_all(binary: Path, root: Path, only: str | None, log) -> dict:
     """Runs every case with `binary` in `root`; returns {case: seconds}."""
     prepare_inputs(root)
+    # Both binaries run under the name `bacal` (clap prints it in usage errors).
+    (root / "bin").mkdir()
+    (root / "bin" / "bacal").symlink_to(binary)
+    binary = root / "bin" / "bacal"
     (root / "out").mkdir()
     (root / "scenes").mkdir()
     results = root / "results"

@@ -74,7 +74,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut problem_bal = bal::read_file(&args.problem)?;
     problem_bal
         .check_structure()
-        .map_err(|e| anyhow::Error::new(SolveFailed(format!("{}: {e}", args.problem.display()))))?;
+        .with_context(|| args.problem.display().to_string())?;
     let (mut problem, blocks) = solver::bal::problem(&problem_bal, loss)
         .with_context(|| format!("building the problem of {}", args.problem.display()))?;
     if args.check_jacobian {
@@ -129,8 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 it.cumulative_time_s
             );
         }
-    })
-    .map_err(|e| anyhow::Error::new(SolveFailed(e.to_string())))?;
+    })?;
     print_summary(&report);
     if args.json {
         println!(

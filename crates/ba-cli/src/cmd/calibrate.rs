@@ -27,8 +27,6 @@ use ba_core::io::summary::{SolveSummary, Timings};
 use ba_core::solver::Loss;
 use serde_json::{Map, Value, json};
 
-use crate::exit::SolveFailed;
-
 /// Flags of `bacal calibrate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -113,11 +111,12 @@ pub struct Args {
     pub units: Option<String>,
 }
 
-/// A library error as the CLI reports it: a failed solve exits 1, anything else 2.
+/// A library error as the CLI reports it: a failed solve says so (the exit code follows the
+/// error, `crate::exit`).
 fn classify(e: Error) -> anyhow::Error {
     match e {
-        Error::RankDeficient(_) | Error::Numerical(_) => {
-            anyhow::Error::new(SolveFailed(format!("calibration failed: {e}")))
+        Error::RankDeficient { .. } | Error::Numerical(_) => {
+            anyhow::Error::new(e).context("calibration failed")
         }
         other => anyhow::Error::new(other),
     }

@@ -37,8 +37,6 @@ use ba_core::reconstruct::{
 use ba_core::triangulation::{LinearMethod, NEAR_PARALLEL_DEG, TriangulationOptions};
 use serde_json::{Map, Value, json};
 
-use crate::exit::SolveFailed;
-
 /// Where the pixel σ comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SigmaArg {
@@ -255,7 +253,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
     if rec.points.is_empty() {
-        return Err(SolveFailed(format!(
+        return Err(ba_core::Error::NoResult(format!(
             "every one of the {} points seen by two or more cameras failed to triangulate (first: {})",
             rec.failures.len(),
             rec.failures.first().map_or("", |f| f.reason.as_str())

@@ -210,25 +210,17 @@ fn curve_value(choice: &SpacingChoice) -> Value {
     )
 }
 
-/// Input errors exit with 2, everything else the engine reports with 1.
+/// A library error for the CLI (its exit code follows the error, `crate::exit`).
 fn classify(e: ba_core::Error) -> anyhow::Error {
-    match e {
-        ba_core::Error::Invalid(_)
-        | ba_core::Error::Field { .. }
-        | ba_core::Error::Parse { .. } => anyhow::Error::new(e),
-        e => anyhow::Error::new(SolveFailed(e.to_string())),
-    }
+    anyhow::Error::new(e)
 }
 
 /// [`classify`] for a borrowed error.
 fn classify_ref(e: &ba_core::Error) -> anyhow::Error {
-    match e {
-        ba_core::Error::Invalid(_)
-        | ba_core::Error::Field { .. }
-        | ba_core::Error::Parse { .. } => {
-            anyhow::anyhow!("{e}")
-        }
-        e => anyhow::Error::new(SolveFailed(e.to_string())),
+    if e.is_bad_input() {
+        anyhow::anyhow!("{e}")
+    } else {
+        anyhow::Error::new(SolveFailed(e.to_string()))
     }
 }
 

@@ -69,12 +69,11 @@ pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart
                 view_problem(tv).map(|p| format!("{}: {p}", data.describe_view(f, v)))
             })
             .collect();
-        Error::Invalid(format!(
-            "camera \"{}\": no view determines its intrinsics ({e}){}{}",
-            info.name,
-            if why.is_empty() { "" } else { ": " },
-            why.join("; ")
-        ))
+        Error::Uninitialisable {
+            camera: info.name.clone(),
+            cause: Box::new(e),
+            view_problems: why,
+        }
     })?;
     let views = keys
         .into_iter()

@@ -711,9 +711,17 @@ pub fn calibrate_with_log(
                 state = trial;
                 break out;
             }
-            Err(Error::RankDeficient(msg)) if auto.iter().any(|&a| a) => {
+            Err(Error::RankDeficient {
+                blocks,
+                more,
+                detail,
+            }) if auto.iter().any(|&a| a) => {
                 let Some(&term) = fallback.next() else {
-                    return Err(Error::RankDeficient(msg));
+                    return Err(Error::RankDeficient {
+                        blocks,
+                        more,
+                        detail,
+                    });
                 };
                 for c in (0..n_cams).filter(|&c| auto[c]) {
                     if !setups[c].spec.distortion[term] {
@@ -725,7 +733,10 @@ pub fn calibrate_with_log(
                         data.cameras[c].name,
                         setups[c].family.distortion_name(term)
                     );
-                    let reason = format!("removed: the model with it is rank deficient ({msg})");
+                    let reason = format!(
+                        "removed: the model with it is rank deficient ({})",
+                        crate::error::rank_message(&blocks, more, &detail)
+                    );
                     logger.info(format!("model selection: {name} {reason}"));
                     selection.push(SelectionStep {
                         camera: c,

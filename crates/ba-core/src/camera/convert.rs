@@ -157,8 +157,8 @@ fn least_squares(rows: &[(SMatrix<f64, 2, 5>, Vector2<f64>)]) -> Result<DVector<
     }
     let norms = DVector::from_iterator(5, a.column_iter().map(|c| c.norm()));
     if norms.iter().any(|n| !(*n > 0.0 && n.is_finite())) {
-        return Err(Error::RankDeficient(
-            "distortion fit: a coefficient has no effect on the grid".into(),
+        return Err(Error::rank_deficient(
+            "distortion fit: a coefficient has no effect on the grid",
         ));
     }
     for (j, n) in norms.iter().enumerate() {
@@ -168,8 +168,8 @@ fn least_squares(rows: &[(SMatrix<f64, 2, 5>, Vector2<f64>)]) -> Result<DVector<
     let smax = svd.singular_values.max();
     let determined = svd.singular_values.min() > 1e-12 * smax;
     if !determined {
-        return Err(Error::RankDeficient(
-            "distortion fit: coefficients not determined by the grid".into(),
+        return Err(Error::rank_deficient(
+            "distortion fit: coefficients not determined by the grid",
         ));
     }
     let c = svd

@@ -408,7 +408,7 @@ impl BalProblem {
                 list(&weak_cameras, "camera", "observation(s)")
             ));
         }
-        Err(Error::RankDeficient(format!(
+        Err(Error::rank_deficient(format!(
             "{} (remove them from the problem, or give them more observations)",
             parts.join("; ")
         )))

@@ -25,16 +25,17 @@ use rand::Rng;
 /// Most names listed in one message.
 const MAX_NAMES: usize = 8;
 
-fn names(problem: &Problem, blocks: &[usize], what: &str) -> String {
-    let mut s: Vec<String> = blocks
-        .iter()
-        .take(MAX_NAMES)
-        .map(|&b| format!("`{}`", problem.blocks[b].name))
-        .collect();
-    if blocks.len() > MAX_NAMES {
-        s.push(format!("and {} more", blocks.len() - MAX_NAMES));
+/// The error naming `blocks` (the first [`MAX_NAMES`]).
+fn deficient(problem: &Problem, blocks: &[usize], what: &str) -> Error {
+    Error::RankDeficient {
+        blocks: blocks
+            .iter()
+            .take(MAX_NAMES)
+            .map(|&b| problem.blocks[b].name.clone())
+            .collect(),
+        more: blocks.len().saturating_sub(MAX_NAMES),
+        detail: what.to_string(),
     }
-    format!("{} {what}", s.join(", "))
 }
 
 pub(crate) fn check(
@@ -57,11 +58,11 @@ pub(crate) fn check(
         .filter(|&b| st.blk_rdim[b] > 0 && !touched[b])
         .collect();
     if !unobserved.is_empty() {
-        return Err(Error::RankDeficient(names(
+        return Err(deficient(
             problem,
             &unobserved,
             "not touched by any residual (fix them or remove them)",
-        )));
+        ));
     }
     // 2. Eliminated blocks.
     let mut sys = System::new(st);
@@ -76,20 +77,18 @@ pub(crate) fn check(
         }
     }
     if !singular.is_empty() {
-        return Err(Error::RankDeficient(names(
+        return Err(deficient(
             problem,
             &singular,
             "not determined by their residuals (e.g. a point seen by a single camera)",
-        )));
+        ));
     }
     if st.nc == 0 {
         return Ok(());
     }
     // 3. Reduced system.
     if !damp_eliminated(st, &mut sys, Damping::NONE) {
-        return Err(Error::RankDeficient(
-            "an eliminated block is singular".into(),
-        ));
+        return Err(Error::rank_deficient("an eliminated block is singular"));
     }
     build(st, r, jac, &mut sys, Damping::NONE);
     let n = st.nc_scalar();
@@ -109,11 +108,11 @@ pub(crate) fn check(
     }
     zero_diag.dedup();
     if !zero_diag.is_empty() {
-        return Err(Error::RankDeficient(names(
+        return Err(deficient(
             problem,
             &zero_diag,
             "have coordinates that no residual depends on",
-        )));
+        ));
     }
     for b in 0..st.nc {
         let db = st.c_dim[b];
@@ -163,9 +162,9 @@ pub(crate) fn check(
     let max = per_block.iter().fold(0.0f64, |m, v| m.max(v.0));
     per_block.retain(|v| v.0 >= 1e-2 * max);
     let blocks: Vec<usize> = per_block.iter().map(|v| v.1).collect();
-    Err(Error::RankDeficient(names(
+    Err(deficient(
         problem,
         &blocks,
         "move along a direction the residuals do not determine (an unfixed gauge or a degenerate configuration: fix a pose or a scale, or use Gauge::FreeDamped)",
-    )))
+    ))
 }

@@ -661,7 +661,12 @@ fn an_unfixed_gauge_is_reported_with_block_names() {
     };
     let mut s = scene(8, &spec);
     match solve(&mut s.problem, &SolveOptions::default(), |_| {}) {
-        Err(Error::RankDeficient(msg)) => assert!(msg.contains("`camera "), "{msg}"),
+        Err(Error::RankDeficient { blocks, .. }) => {
+            assert!(
+                blocks.iter().any(|b| b.starts_with("camera ")),
+                "{blocks:?}"
+            )
+        }
         other => panic!("expected a rank deficiency, got {other:?}"),
     }
     // The same problem with the gauge left to the damping solves.
@@ -696,7 +701,9 @@ fn a_point_seen_once_and_an_unobserved_block_are_named() {
         )
         .unwrap();
     match solve(&mut s.problem, &SolveOptions::default(), |_| {}) {
-        Err(Error::RankDeficient(msg)) => assert!(msg.contains("`point lonely`"), "{msg}"),
+        Err(Error::RankDeficient { blocks, .. }) => {
+            assert!(blocks.iter().any(|b| b == "point lonely"), "{blocks:?}")
+        }
         other => panic!("expected a rank deficiency, got {other:?}"),
     }
     let mut s = scene(9, &SceneSpec::default());
@@ -709,7 +716,9 @@ fn a_point_seen_once_and_an_unobserved_block_are_named() {
         )
         .unwrap();
     match solve(&mut s.problem, &SolveOptions::default(), |_| {}) {
-        Err(Error::RankDeficient(msg)) => assert!(msg.contains("`camera spare`"), "{msg}"),
+        Err(Error::RankDeficient { blocks, .. }) => {
+            assert!(blocks.iter().any(|b| b == "camera spare"), "{blocks:?}")
+        }
         other => panic!("expected a rank deficiency, got {other:?}"),
     }
 }

@@ -127,8 +127,8 @@ fn prepare(problem: &Problem, options: &SolveOptions) -> Result<Prepared> {
     let mut sys = System::new(&st);
     eliminated_blocks(&st, &r, &jac, &mut sys);
     if !damp_eliminated(&st, &mut sys, Damping::NONE) {
-        return Err(Error::RankDeficient(
-            "an eliminated block is not determined: no covariance".into(),
+        return Err(Error::rank_deficient(
+            "an eliminated block is not determined: no covariance",
         ));
     }
     build(&st, &r, &jac, &mut sys, Damping::NONE);
@@ -141,8 +141,8 @@ fn prepare(problem: &Problem, options: &SolveOptions) -> Result<Prepared> {
             Direct::sparse(&st, threads).map_err(Error::Numerical)?
         };
         if !d.factor(&st, &sys.s, None) {
-            return Err(Error::RankDeficient(
-                "the reduced normal matrix is singular: no covariance".into(),
+            return Err(Error::rank_deficient(
+                "the reduced normal matrix is singular: no covariance",
             ));
         }
         Some(d)

@@ -70,13 +70,13 @@ fn invert_information(h: &Matrix3<f64>) -> Result<Matrix3<f64>> {
     let eig = h.symmetric_eigenvalues();
     let (lo, hi) = (eig.min(), eig.max());
     if lo.is_nan() || lo <= 1e-15 * hi {
-        return Err(Error::RankDeficient(format!(
+        return Err(Error::rank_deficient(format!(
             "point information matrix has eigenvalues {:?}: the rays do not fix the point",
             eig.as_slice()
         )));
     }
     let chol = h.cholesky().ok_or_else(|| {
-        Error::RankDeficient("point information matrix is not positive definite".into())
+        Error::rank_deficient("point information matrix is not positive definite")
     })?;
     Ok(chol.inverse())
 }

@@ -86,7 +86,7 @@ pub fn triangulate_dlt(views: &[NormalizedView]) -> Result<Vector3<f64>> {
     order.sort_by(|&i, &j| sv[j].total_cmp(&sv[i]));
     let (first, third, fourth) = (sv[order[0]], sv[order[2]], order[3]);
     if third.is_nan() || third < MIN_SECOND_SINGULAR * first {
-        return Err(Error::RankDeficient(format!(
+        return Err(Error::rank_deficient(format!(
             "DLT: singular values {:?} leave more than one solution (rays parallel or too few)",
             sv.as_slice()
         )));
@@ -94,7 +94,7 @@ pub fn triangulate_dlt(views: &[NormalizedView]) -> Result<Vector3<f64>> {
     let x_h = v_t.row(fourth);
     let w = x_h[3];
     if w.is_nan() || w.abs() <= MIN_HOMOGENEOUS_W {
-        return Err(Error::RankDeficient(format!(
+        return Err(Error::rank_deficient(format!(
             "DLT: the rays meet at infinity (homogeneous w = {w:e}; parallel rays)"
         )));
     }
@@ -179,7 +179,7 @@ mod tests {
         };
         assert!(matches!(
             triangulate_dlt(&[v1, v2]),
-            Err(Error::RankDeficient(_))
+            Err(Error::RankDeficient { .. })
         ));
         let bad = NormalizedView {
             cam_from_rig: p2,

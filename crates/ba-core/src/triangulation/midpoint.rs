@@ -51,7 +51,7 @@ pub fn intersect_rays(rays: &[Ray]) -> Result<RayIntersection> {
     let eig = SymmetricEigen::new(a);
     let lambda_min = eig.eigenvalues.min();
     if lambda_min.is_nan() || lambda_min < n * PARALLEL_SIN2 {
-        return Err(Error::RankDeficient(format!(
+        return Err(Error::rank_deficient(format!(
             "the {} rays are parallel (smallest eigenvalue of Σ(I − d dᵀ) is {lambda_min:e})",
             rays.len()
         )));
@@ -163,7 +163,7 @@ mod tests {
         let c = Ray::try_new(Vector3::new(0.0, 1.0, 0.0), -Vector3::z()).unwrap();
         assert!(matches!(
             intersect_rays(&[a, b, c]),
-            Err(Error::RankDeficient(_))
+            Err(Error::RankDeficient { .. })
         ));
     }
 }

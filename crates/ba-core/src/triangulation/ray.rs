@@ -136,7 +136,7 @@ pub fn closest_approach(a: &Ray, b: &Ray) -> Result<ClosestApproach> {
     let n = a.direction.cross(&b.direction);
     let n2 = n.norm_squared();
     if n2.is_nan() || n2 < PARALLEL_SIN2 {
-        return Err(Error::RankDeficient(format!(
+        return Err(Error::rank_deficient(format!(
             "the two rays are parallel (sin² of their angle {n2:e} < {PARALLEL_SIN2:e})"
         )));
     }
@@ -250,7 +250,7 @@ mod tests {
         let b = Ray::try_new(Vector3::new(3.0, 4.0, 1.0), Vector3::z() * 2.0).unwrap();
         assert!(matches!(
             closest_approach(&a, &b),
-            Err(Error::RankDeficient(_))
+            Err(Error::RankDeficient { .. })
         ));
         assert!((skew_gap(&a, &b) - 5.0).abs() < 1e-15);
     }

@@ -590,7 +590,7 @@ fn degenerate_input_is_an_error_not_a_panic() {
         let o = TriangulationOptions { linear, ..opts };
         assert!(matches!(
             triangulate(&same, &o, None),
-            Err(Error::RankDeficient(_))
+            Err(Error::RankDeficient { .. })
         ));
     }
     // Invalid options.
@@ -624,7 +624,7 @@ fn degenerate_input_is_an_error_not_a_panic() {
     // The information matrix of a single view is singular.
     assert!(matches!(
         super::covariance::noise_covariance(&obs[..1], &x),
-        Err(Error::RankDeficient(_))
+        Err(Error::RankDeficient { .. })
     ));
 }
 

@@ -155,7 +155,7 @@ pub fn triangulate<C: TriangulationCamera>(
     if projectable(&point) {
         covariance_noise = match noise_covariance(observations, &point) {
             Ok(c) => Some(c),
-            Err(Error::RankDeficient(_)) => None,
+            Err(Error::RankDeficient { .. }) => None,
             Err(e) => return Err(e),
         };
         if let (Some(cal), Some(_)) = (calibration, covariance_noise) {

@@ -62,22 +62,16 @@ fn listed(names: impl Iterator<Item = String>) -> String {
     s.join(", ")
 }
 
-/// The names quoted in backticks in an engine message.
-fn quoted(msg: &str) -> Vec<&str> {
-    msg.split('`').skip(1).step_by(2).collect()
-}
-
-/// Maps block names quoted by the rank check to frames and points of `data`.
-fn named_exclusions(data: &MovingCamera, msg: &str) -> Exclusions {
-    let names = quoted(msg);
+/// Maps the blocks the rank check names to frames and points of `data`.
+fn named_exclusions(data: &MovingCamera, names: &[String]) -> Exclusions {
     let mut out = Exclusions::default();
     for (f, frame) in data.frames.iter().enumerate() {
-        if names.contains(&frame_block_name(&frame.name).as_str()) {
+        if names.contains(&frame_block_name(&frame.name)) {
             out.frames.push(f);
         }
     }
     for (p, point) in data.points.iter().enumerate() {
-        if names.contains(&point_block_name(point.id).as_str()) {
+        if names.contains(&point_block_name(point.id)) {
             out.points.push(p);
         }
     }
@@ -227,12 +221,20 @@ where
                     time_s: start.elapsed().as_secs_f64(),
                 });
             }
-            Err(Error::RankDeficient(msg)) if per_frame && round < MAX_EXCLUSION_ROUNDS => {
+            Err(Error::RankDeficient {
+                blocks,
+                more,
+                detail,
+            }) if per_frame && round < MAX_EXCLUSION_ROUNDS => {
                 // A truncated list ("… and N more") names a large free direction, not a few
                 // undetermined blocks: excluding the first names would not remove it.
-                let named = named_exclusions(data, &msg);
-                if msg.contains(" more ") || (named.frames.is_empty() && named.points.is_empty()) {
-                    return Err(Error::RankDeficient(msg));
+                let named = named_exclusions(data, &blocks);
+                if more > 0 || (named.frames.is_empty() && named.points.is_empty()) {
+                    return Err(Error::RankDeficient {
+                        blocks,
+                        more,
+                        detail,
+                    });
                 }
                 if !named.frames.is_empty() {
                     warnings.push(format!(
@@ -253,19 +255,7 @@ where
             Err(e) => return Err(e),
         }
     }
-    Err(Error::RankDeficient(format!(
+    Err(Error::rank_deficient(format!(
         "still rank deficient after {MAX_EXCLUSION_ROUNDS} rounds of exclusions"
     )))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quoted_names_are_extracted() {
-        let msg = "rank-deficient problem: `frame 0003 pose`, `point 7` move along …";
-        assert_eq!(quoted(msg), vec!["frame 0003 pose", "point 7"]);
-        assert!(quoted("no names").is_empty());
-    }
 }

@@ -325,7 +325,7 @@ fn choose(
                         held_n += held.count;
                     }
                 }
-                Err(e @ (Error::Invalid(_) | Error::RankDeficient(_))) => {
+                Err(e @ (Error::Invalid(_) | Error::RankDeficient { .. })) => {
                     trial.refused = Some(e.to_string());
                     break;
                 }

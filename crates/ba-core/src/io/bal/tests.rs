@@ -253,9 +253,10 @@ fn structural_rank_names_points_seen_once_and_cameras_with_few_observations() {
         point: 4,
         uv: [1.0, 0.0],
     });
-    let Err(Error::RankDeficient(m)) = p.check_structure() else {
+    let Err(e @ Error::RankDeficient { .. }) = p.check_structure() else {
         panic!("not reported");
     };
+    let m = e.to_string();
     assert!(m.contains("2 point(s)"), "{m}");
     assert!(m.contains("point 4 (1 camera(s))"), "{m}");
     assert!(m.contains("point 5 (0 camera(s))"), "{m}");
