@@ -810,9 +810,17 @@ impl Run<'_> {
                     *state = trial;
                     break out;
                 }
-                Err(Error::RankDeficient(msg)) if self.auto.iter().any(|&a| a) => {
+                Err(Error::RankDeficient {
+                    blocks,
+                    more,
+                    detail,
+                }) if self.auto.iter().any(|&a| a) => {
                     let Some(&term) = fallback.next() else {
-                        return Err(Error::RankDeficient(msg));
+                        return Err(Error::RankDeficient {
+                            blocks,
+                            more,
+                            detail,
+                        });
                     };
                     for c in (0..n_cams).filter(|&c| self.auto[c]) {
                         let setup = &mut self.setups[c];
@@ -825,8 +833,10 @@ impl Run<'_> {
                             data.cameras[c].name,
                             setup.family.distortion_name(term)
                         );
-                        let reason =
-                            format!("removed: the model with it is rank deficient ({msg})");
+                        let reason = format!(
+                            "removed: the model with it is rank deficient ({})",
+                            crate::error::rank_message(&blocks, more, &detail)
+                        );
                         self.logger
                             .info(format!("model selection: {name} {reason}"));
                         selection.push(SelectionStep {

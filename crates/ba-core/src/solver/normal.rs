@@ -70,8 +70,8 @@ impl NormalEquations {
         let mut sys = System::new(&st);
         eliminated_blocks(&st, &r, &jac, &mut sys);
         if !damp_eliminated(&st, &mut sys, Damping::NONE) {
-            return Err(Error::RankDeficient(
-                "an eliminated block is not determined: no covariance".into(),
+            return Err(Error::rank_deficient(
+                "an eliminated block is not determined: no covariance",
             ));
         }
         build(&st, &r, &jac, &mut sys, Damping::NONE);
@@ -84,8 +84,8 @@ impl NormalEquations {
                 Direct::sparse(&st, threads).map_err(Error::Numerical)?
             };
             if !d.factor(&st, &sys.s, None) {
-                return Err(Error::RankDeficient(
-                    "the reduced normal matrix is singular: no covariance".into(),
+                return Err(Error::rank_deficient(
+                    "the reduced normal matrix is singular: no covariance",
                 ));
             }
             Some(d)
