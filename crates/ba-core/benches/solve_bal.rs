@@ -6,106 +6,37 @@
 //!     [--solvers dense,sparse,iterative] [--threads N] [--iterations N]
 //!     [--write-problem OUT.txt] [--baseline BASELINE.json] [--record BASELINE.json]
 //! ```
-//! Without `--problem` it generates a seeded BAL-like problem: `S` ≈ 50 cameras / 10k points /
-//! 50k observations, `M` ≈ 250 / 60k / 300k, `L` ≈ 1000 / 150k / 1M. Cameras orbit a point
-//! cloud; each point is seen by 2–8 cameras of a window around its azimuth (a banded camera
-//! graph, as in real sequences); observations carry 1 px noise and the start is perturbed.
+//! Without `--problem` it simulates the `sfm` scene of `ba_core::sim` (seed 1, 0.5 px noise,
+//! perturbed start): `S` = 50 cameras / 8000 points / `max_views` 7, `M` = 250 / 60k / 8,
+//! `L` = 1000 / 150k / 12, the sizes of `bacal simulate --preset sfm` in `benches/README.md`
+//! (a ring of cameras, each point seen by nearby cameras: a banded camera graph).
 //! `--write-problem` saves it as a BAL file for `benches/run_vs_ceres.sh`. For each solver it
 //! prints iterations, time per iteration, the phase split and the final RMS, and with
 //! `--baseline` the ratio of time per iteration against a recorded run.
 
-use ba_core::geometry::{pose::Pose, so3};
-use ba_core::io::bal::{BalObservation, BalProblem, read_file, write_file};
+use ba_core::io::bal::{BalProblem, read_file, write_file};
+use ba_core::sim::{self, Preset, SfmOptions, SimOptions, write::to_bal};
 use ba_core::solver::{Gauge, LinearSolver, Loss, SolveOptions, bal, solve};
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn generate(cameras: usize, points: usize, seed: u64) -> BalProblem {
-    let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, 1.0).unwrap_or_else(|_| unreachable!());
-    let mut cams = Vec::with_capacity(cameras);
-    let mut poses = Vec::with_capacity(cameras);
-    for i in 0..cameras {
-        let az = std::f64::consts::TAU * i as f64 / cameras as f64;
-        let centre = Vector3::new(30.0 * az.cos(), 30.0 * az.sin(), g.random_range(-3.0..3.0));
-        // BAL cameras look down −z: z_cam points from the scene to the camera.
-        let z = centre.normalize();
-        let x = Vector3::z().cross(&z).normalize();
-        let y = z.cross(&x);
-        let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-        let q = UnitQuaternion::from_matrix(&r);
-        let t = -(r * centre);
-        let f = g.random_range(400.0..600.0);
-        let (k1, k2) = (g.random_range(-0.1..0.1), g.random_range(-0.02..0.02));
-        poses.push((Pose::new(q, t), f, k1, k2));
-        // Perturbed start.
-        let dq = so3::exp(&Vector3::new(
-            g.random_range(-1e-3..1e-3),
-            g.random_range(-1e-3..1e-3),
-            g.random_range(-1e-3..1e-3),
-        ));
-        let aa = so3::log(&(dq * q));
-        let tp = t + Vector3::new(
-            g.random_range(-0.05..0.05),
-            g.random_range(-0.05..0.05),
-            g.random_range(-0.05..0.05),
-        );
-        cams.push([
-            aa.x,
-            aa.y,
-            aa.z,
-            tp.x,
-            tp.y,
-            tp.z,
-            f * (1.0 + g.random_range(-0.01..0.01)),
-            k1,
-            k2,
-        ]);
-    }
-    let mut pts = Vec::with_capacity(points);
-    let mut obs = Vec::new();
-    for j in 0..points {
-        let az: f64 = g.random_range(0.0..std::f64::consts::TAU);
-        let rad = 8.0 * g.random::<f64>().sqrt();
-        let x = Vector3::new(rad * az.cos(), rad * az.sin(), g.random_range(-4.0..4.0));
-        let n_views = g.random_range(2..=8usize).min(cameras);
-        let centre = ((az / std::f64::consts::TAU) * cameras as f64) as i64;
-        let window = (cameras as i64 / 6).max(n_views as i64);
-        let mut chosen: Vec<usize> = Vec::new();
-        while chosen.len() < n_views {
-            let c = (centre + g.random_range(-window..=window)).rem_euclid(cameras as i64) as usize;
-            if !chosen.contains(&c) {
-                chosen.push(c);
-            }
-        }
-        chosen.sort_unstable();
-        for &c in &chosen {
-            let (pose, f, k1, k2) = &poses[c];
-            let p = pose.transform_point(&x);
-            let pn = -p.xy() / p.z;
-            let r2 = pn.norm_squared();
-            let uv = pn * (f * (1.0 + r2 * (k1 + k2 * r2)));
-            obs.push(BalObservation {
-                camera: c as u32,
-                point: j as u32,
-                uv: [uv.x + noise.sample(&mut g), uv.y + noise.sample(&mut g)],
-            });
-        }
-        let xp = x + Vector3::new(
-            g.random_range(-0.05..0.05),
-            g.random_range(-0.05..0.05),
-            g.random_range(-0.05..0.05),
-        );
-        pts.push([xp.x, xp.y, xp.z]);
-    }
-    BalProblem {
-        cameras: cams,
-        points: pts,
-        observations: obs,
-    }
+/// The `sfm` scene of [`ba_core::sim`] (the project's one synthetic-scene generator) as a BAL
+/// problem at its perturbed start, with the simulator's defaults (seed 1, 0.5 px noise): the
+/// problem `bacal simulate --preset sfm` writes for the same sizes.
+fn generate(cameras: usize, points: usize, max_views: usize) -> BalProblem {
+    let preset = Preset::Sfm(SfmOptions {
+        cameras,
+        points,
+        max_views,
+    });
+    let scene = sim::generate(&preset, &SimOptions::default()).unwrap_or_else(|e| {
+        eprintln!("cannot simulate the scene: {e}");
+        std::process::exit(2)
+    });
+    to_bal(&scene, true).unwrap_or_else(|e| {
+        eprintln!("cannot convert the scene to BAL: {e}");
+        std::process::exit(2)
+    })
 }
 
 fn main() {
@@ -138,9 +69,9 @@ fn main() {
             std::process::exit(2)
         }),
         None => match size.as_str() {
-            "S" => generate(50, 10_000, 1),
-            "M" => generate(250, 60_000, 2),
-            "L" => generate(1000, 150_000, 3),
+            "S" => generate(50, 8_000, 7),
+            "M" => generate(250, 60_000, 8),
+            "L" => generate(1000, 150_000, 12),
             _ => {
                 eprintln!("--size is S, M or L");
                 std::process::exit(2)

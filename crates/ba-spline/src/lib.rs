@@ -22,6 +22,26 @@
 //!
 //! Conventions (frames, quaternion order, the left update `⊞`) are those of
 //! [`ba_core::conventions`].
+//!
+//! Fitting a B-spline to sampled poses and reading it between the samples:
+//!
+//! ```
+//! use ba_core::Pose;
+//! use ba_spline::BSplineTrajectory;
+//! use nalgebra::{UnitQuaternion, Vector3};
+//!
+//! // A camera turning about its y axis while it moves along x, sampled at 10 Hz for 3 s.
+//! let truth = |t: f64| {
+//!     let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.1 * t, 0.0));
+//!     Pose::new(rotation, -(rotation * Vector3::new(t, 0.0, 0.0)))
+//! };
+//! let times: Vec<f64> = (0..=30).map(|i| i as f64 * 0.1).collect();
+//! let poses: Vec<Pose> = times.iter().map(|&t| truth(t)).collect();
+//! let spline = BSplineTrajectory::fit(&times, &poses, 0.5)?;
+//! let centre = spline.position(1.25)?;
+//! assert!((centre - Vector3::new(1.25, 0.0, 0.0)).norm() < 1e-3, "{centre}");
+//! # Ok::<(), ba_core::Error>(())
+//! ```
 
 pub mod adjust;
 mod band;
@@ -34,6 +54,10 @@ pub mod r3;
 pub mod so3;
 pub mod trajectory;
 
+pub use adjust::{
+    Adjusted, BuildOptions, Model, MovingCamera, PoseErrors, Solution, Trajectory, adjust,
+    pose_errors,
+};
 pub use fit::{FitReport, fit_with_report};
 pub use knots::{UniformKnots, controls_needed};
 pub use natural::{Coefficient, NaturalSplineLayout};

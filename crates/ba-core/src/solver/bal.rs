@@ -188,13 +188,13 @@ pub fn write_back(problem: &Problem, blocks: &BalBlocks, bal: &mut BalProblem) -
 mod tests {
     use super::*;
     use crate::io::bal::BalObservation;
+    use crate::sim::{self, Preset, SfmOptions, SimOptions, write::to_bal};
     use crate::solver::lm::{Kernels, solve_with_kernels};
     use crate::solver::structure::Shape;
     use crate::solver::structure::Structure;
     use crate::solver::{Gauge, LinearSolver, SolveOptions};
     use crate::testing::rng;
     use rand::Rng;
-    use rand_distr::Distribution;
 
     /// A tiny random BAL problem: points in front of (down −z of) every camera.
     fn tiny() -> BalProblem {
@@ -240,87 +240,20 @@ mod tests {
         }
     }
 
-    /// A BAL scene with known truth: `cams` cameras on an arc 10 m from a 2 m cube of points,
-    /// each point seen by 3–5 consecutive cameras (a banded camera graph), 0.5 px noise, a
-    /// perturbed start.
-    fn scene(seed: u64, cams: usize, points: usize) -> BalProblem {
-        let mut g = rng(seed);
-        let noise = rand_distr::Normal::new(0.0, 0.5).unwrap();
-        let mut truth = Vec::new();
-        let mut cameras = Vec::new();
-        for i in 0..cams {
-            let a = -0.6 + 1.2 * i as f64 / (cams - 1) as f64;
-            // BAL cameras look down −z: the camera z axis points from the scene to the camera.
-            let centre = Vector3::new(10.0 * a.sin(), 0.2 * (i as f64).cos(), 10.0 * a.cos());
-            let z = centre.normalize();
-            let x = Vector3::y().cross(&z).normalize();
-            let y = z.cross(&x);
-            let r = nalgebra::Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
-            let q = UnitQuaternion::from_matrix(&r);
-            let t = -(r * centre);
-            let intr = [
-                g.random_range(700.0..900.0),
-                g.random_range(-0.1..0.05),
-                g.random_range(-0.02..0.02),
-            ];
-            truth.push((q, t, intr));
-            let dq = UnitQuaternion::from_scaled_axis(Vector3::new(
-                g.random_range(-2e-3..2e-3),
-                g.random_range(-2e-3..2e-3),
-                g.random_range(-2e-3..2e-3),
-            ));
-            let aa = so3::log(&(dq * q));
-            let tp = t + Vector3::new(
-                g.random_range(-0.03..0.03),
-                g.random_range(-0.03..0.03),
-                g.random_range(-0.03..0.03),
-            );
-            cameras.push([
-                aa.x,
-                aa.y,
-                aa.z,
-                tp.x,
-                tp.y,
-                tp.z,
-                intr[0] * (1.0 + g.random_range(-0.005..0.005)),
-                intr[1],
-                intr[2],
-            ]);
-        }
-        let mut pts = Vec::new();
-        let mut observations = Vec::new();
-        for j in 0..points {
-            let x = Vector3::new(
-                g.random_range(-1.0..1.0),
-                g.random_range(-1.0..1.0),
-                g.random_range(-1.0..1.0),
-            );
-            let n = g.random_range(3..=5usize);
-            let first = g.random_range(0..=cams - n);
-            for (c, &(q, t, intr)) in truth.iter().enumerate().skip(first).take(n) {
-                let v = [q.w, q.i, q.j, q.k, t.x, t.y, t.z, intr[0], intr[1], intr[2]];
-                let mut uv = [0.0; 2];
-                let res = BalReprojection {
-                    uv: Vector2::zeros(),
-                };
-                assert!(res.evaluate(&[&v, x.as_slice()], &mut uv, &mut [None, None]));
-                observations.push(BalObservation {
-                    camera: c as u32,
-                    point: j as u32,
-                    uv: [uv[0] + noise.sample(&mut g), uv[1] + noise.sample(&mut g)],
-                });
-            }
-            pts.push([
-                x.x + g.random_range(-0.05..0.05),
-                x.y + g.random_range(-0.05..0.05),
-                x.z + g.random_range(-0.05..0.05),
-            ]);
-        }
-        BalProblem {
+    /// The `sfm` scene of [`crate::sim`] (the project's one synthetic-scene generator) as a
+    /// BAL problem: `cameras` on a ring, each point seen by 2–5 of them (a banded camera
+    /// graph), 0.5 px noise, a perturbed start.
+    fn scene(seed: u64, cameras: usize, points: usize) -> BalProblem {
+        let preset = Preset::Sfm(SfmOptions {
             cameras,
-            points: pts,
-            observations,
-        }
+            points,
+            max_views: 5,
+        });
+        let options = SimOptions {
+            noise_px: 0.5,
+            seed,
+        };
+        to_bal(&sim::generate(&preset, &options).unwrap(), true).unwrap()
     }
 
     fn solve_bal(bal: &BalProblem, solver: LinearSolver) -> crate::solver::SolveReport {

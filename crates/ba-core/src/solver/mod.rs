@@ -1,11 +1,29 @@
 //! The sparse Levenberg–Marquardt engine.
 //!
-//! ```text
+//! Triangulating a point seen by two fixed BAL cameras (`[q (w, x, y, z), t, f, k1, k2]`,
+//! looking down `−z`) with [`bal::BalReprojection`]; a custom cost is any [`Residual`]:
+//!
+//! ```
+//! use ba_core::solver::bal::BalReprojection;
+//! use ba_core::solver::{BlockKind, Manifold, Problem, ResidualOptions, SolveOptions, solve};
+//! use nalgebra::Vector2;
+//!
 //! let mut problem = Problem::new();
-//! let cam = problem.add_block("camera 0", BlockKind::CameraPose, Manifold::Pose, &[1., 0., 0., 0., 0., 0., 0.])?;
-//! let pt  = problem.add_block("point 0", BlockKind::Point, Manifold::Euclidean, &[0., 0., 5.])?;
-//! problem.add_residual(MyReprojection { uv }, &[cam, pt], ResidualOptions::default())?;
+//! let mut cameras = Vec::new();
+//! for (tx, u) in [(1.0, 50.0), (-1.0, -50.0)] {
+//!     let camera = [1.0, 0.0, 0.0, 0.0, tx, 0.0, 0.0, 500.0, 0.0, 0.0];
+//!     let id = problem.add_block(format!("camera {tx}"), BlockKind::CameraPose, Manifold::Pose, &camera)?;
+//!     problem.set_fixed(id, true)?;
+//!     cameras.push((id, Vector2::new(u, 0.0)));
+//! }
+//! let point = problem.add_block("point", BlockKind::Point, Manifold::Euclidean, &[0.3, -0.2, -9.0])?;
+//! for (camera, uv) in cameras {
+//!     problem.add_residual(BalReprojection { uv }, &[camera, point], ResidualOptions::default())?;
+//! }
 //! let report = solve(&mut problem, &SolveOptions::default(), |it| eprintln!("{}", it.cost))?;
+//! let x = problem.values(point)?;
+//! assert!((x[0].abs() + x[1].abs() + (x[2] + 10.0).abs()) < 1e-6, "{x:?} {}", report.message);
+//! # Ok::<(), ba_core::Error>(())
 //! ```
 //!
 //! # Design
