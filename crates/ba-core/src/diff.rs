@@ -18,7 +18,7 @@
 //! use nalgebra::{DMatrix, Matrix2x3, Vector2, Vector3};
 //!
 //! let f = |x: &Vector3<f64>| Vector2::new(x[0] * x[1], x[2].sin());
-//! let x = Vector3::new(2.0, 3.0, 0.5);
+//! let x = Vector3::new(2.0_f64, 3.0, 0.5);
 //! let analytic = Matrix2x3::new(x[1], x[0], 0.0, 0.0, 0.0, x[2].cos());
 //! let numeric = numeric_jacobian(f, &x);
 //! let (a, n) = (DMatrix::from_column_slice(2, 3, analytic.as_slice()),
