@@ -1,5 +1,6 @@
 //! ba-core through its public API only, as an embedding program sees it: each capability
 //! against a known truth.
+#![allow(clippy::unwrap_used)]
 
 use ba_core::diff::{check_problem_jacobian, numeric_jacobian_dyn, worst_jacobian_entry};
 use ba_core::sim::{self, ChessboardOptions, Preset, SfmOptions, SimOptions};

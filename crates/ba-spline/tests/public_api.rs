@@ -1,5 +1,6 @@
 //! ba-spline through its public API only: trajectories fitted to and evaluated against a known
 //! smooth motion, and their Jacobians against central differences.
+#![allow(clippy::unwrap_used)]
 
 use ba_core::Pose;
 use ba_core::diff::{numeric_jacobian_dyn, worst_jacobian_entry};
