@@ -55,8 +55,7 @@ pub mod so3;
 pub mod trajectory;
 
 pub use adjust::{
-    Adjusted, BuildOptions, Model, MovingCamera, PoseErrors, Solution, Trajectory, adjust,
-    pose_errors,
+    Adjusted, BuildOptions, Model, MovingCamera, PoseErrors, Solution, Trajectory, pose_errors,
 };
 pub use fit::{FitReport, fit_with_report};
 pub use knots::{UniformKnots, controls_needed};

@@ -188,9 +188,16 @@ pub fn select(
     solve_options: &SolveOptions,
     options: &SelectionOptions,
 ) -> Result<(FitOutcome, Vec<SelectionStep>)> {
-    let mut steps = Vec::new();
-    let mut kept: HashSet<(usize, usize)> = HashSet::new();
-    let mut removed: Vec<Removed> = Vec::new();
+    let mut selector = Selector {
+        data,
+        layout,
+        loss,
+        solve_options,
+        options,
+        steps: Vec::new(),
+        kept: HashSet::new(),
+        removed: Vec::new(),
+    };
     loop {
         let m = current.report.residual_rows;
         let n = current.report.parameters;
@@ -201,7 +208,7 @@ pub fn select(
             setups,
             state,
             &current,
-            &kept,
+            &selector.kept,
             t_crit,
             options.redundant_correlation,
             solve_options,
@@ -209,12 +216,60 @@ pub fn select(
         let Some(best) = list.into_iter().min_by(|a, b| a.t.total_cmp(&b.t)) else {
             break;
         };
+        if let Some(just_removed) =
+            selector.test_removal(setups, state, &mut current, best, nu, t_crit)?
+        {
+            selector.reenter_correlated(setups, state, &mut current, &just_removed)?;
+        }
+    }
+    Ok((current, selector.steps))
+}
+
+/// The F statistic of one restriction, `(S_restricted − S_full) / (S_full / ν)` (≥ 0; ∞ when
+/// the full model fits exactly and the restricted one does not).
+fn f_statistic(restricted: f64, full: f64, nu: f64) -> f64 {
+    if full > 0.0 {
+        ((restricted - full) / (full / nu)).max(0.0)
+    } else if restricted > full {
+        f64::INFINITY
+    } else {
+        0.0
+    }
+}
+
+/// Model selection in progress: the fixed inputs, the steps so far, the terms kept for good
+/// and the terms removed (with their correlated partners, for re-entry).
+struct Selector<'a> {
+    data: &'a CalibrationData,
+    layout: &'a Layout,
+    loss: Loss,
+    solve_options: &'a SolveOptions,
+    options: &'a SelectionOptions,
+    steps: Vec<SelectionStep>,
+    kept: HashSet<(usize, usize)>,
+    removed: Vec<Removed>,
+}
+
+impl Selector<'_> {
+    /// Refits without the candidate `best` and F-tests the removal: kept for good when the
+    /// fit gets significantly worse, else removed (updating `setups`, `state`, `current`).
+    /// Returns the removed parameter's name.
+    fn test_removal(
+        &mut self,
+        setups: &mut Vec<CameraSetup>,
+        state: &mut FitState,
+        current: &mut FitOutcome,
+        best: Candidate,
+        nu: f64,
+        t_crit: f64,
+    ) -> Result<Option<String>> {
+        let options = self.options;
         let c = best.camera;
         let family = setups[c].family;
         let index = family.distortion_offset() + best.term;
         let parameter = format!(
             "{}.{}",
-            data.cameras[c].name,
+            self.data.cameras[c].name,
             family.distortion_name(best.term)
         );
         let mut trial_setups = setups.clone();
@@ -222,22 +277,16 @@ pub fn select(
         let mut trial_state = state.clone();
         trial_state.intrinsics[c][index] = 0.0;
         let reduced = fit(
-            data,
+            self.data,
             &trial_setups,
-            layout,
+            self.layout,
             &mut trial_state,
-            loss,
-            solve_options,
+            self.loss,
+            self.solve_options,
         )?;
         let s1 = 2.0 * current.report.final_cost;
         let s0 = 2.0 * reduced.report.final_cost;
-        let f = if s1 > 0.0 {
-            ((s0 - s1) / (s1 / nu)).max(0.0)
-        } else if s0 > s1 {
-            f64::INFINITY
-        } else {
-            0.0
-        };
+        let f = f_statistic(s0, s1, nu);
         let p = f_p_value(f, 1.0, nu);
         let screen = match &best.max_correlation {
             Some((other, rho)) if rho.abs() >= options.redundant_correlation => format!(
@@ -248,8 +297,8 @@ pub fn select(
             _ => format!("not significant: |value| = {:.2} σ < {t_crit:.2} σ", best.t),
         };
         if p < options.significance {
-            kept.insert((c, best.term));
-            steps.push(SelectionStep {
+            self.kept.insert((c, best.term));
+            self.steps.push(SelectionStep {
                 camera: c,
                 parameter,
                 removed: false,
@@ -263,91 +312,100 @@ pub fn select(
                 f: Some(f),
                 p: Some(p),
             });
-        } else {
-            steps.push(SelectionStep {
-                camera: c,
-                parameter: parameter.clone(),
-                removed: true,
-                reason: format!(
-                    "removed: {screen}; F test of the removal F = {f:.3}, p = {p:.3} ≥ α = {}",
-                    options.significance
-                ),
-                t: best.t,
-                max_correlation: best.max_correlation,
-                f: Some(f),
-                p: Some(p),
-            });
-            *setups = trial_setups;
-            *state = trial_state;
-            current = reduced;
-            let just_removed = parameter.clone();
-            removed.push(Removed {
-                camera: c,
-                term: best.term,
-                parameter,
-                partners: best.partners,
-            });
-            // Re-entry of earlier removals that were correlated with this one.
-            let mut k = 0;
-            while k + 1 < removed.len() {
-                let r = &removed[k];
-                if !r.partners.contains(&just_removed) || kept.contains(&(r.camera, r.term)) {
-                    k += 1;
-                    continue;
-                }
-                let (rc, rt) = (r.camera, r.term);
-                let mut with_setups = setups.clone();
-                with_setups[rc].spec.distortion[rt] = true;
-                let mut with_state = state.clone();
-                let with = fit(
-                    data,
-                    &with_setups,
-                    layout,
-                    &mut with_state,
-                    loss,
-                    solve_options,
-                )?;
-                let nu2 = with
-                    .report
-                    .residual_rows
-                    .saturating_sub(with.report.parameters)
-                    .max(1) as f64;
-                let (s1, s2) = (
-                    2.0 * current.report.final_cost,
-                    2.0 * with.report.final_cost,
-                );
-                let f = if s2 > 0.0 {
-                    ((s1 - s2) / (s2 / nu2)).max(0.0)
-                } else if s1 > s2 {
-                    f64::INFINITY
-                } else {
-                    0.0
-                };
-                let p = f_p_value(f, 1.0, nu2);
-                kept.insert((rc, rt));
-                if p < options.significance {
-                    steps.push(SelectionStep {
-                        camera: rc,
-                        parameter: r.parameter.clone(),
-                        removed: false,
-                        reason: format!(
-                            "re-entered: with {just_removed} removed, freeing it again lowers                              vᵀv by F = {f:.3} (p = {p:.2e} < α = {})",
-                            options.significance
-                        ),
-                        t: f64::NAN,
-                        max_correlation: None,
-                        f: Some(f),
-                        p: Some(p),
-                    });
-                    *setups = with_setups;
-                    *state = with_state;
-                    current = with;
-                    removed.remove(k);
-                } else {
-                    k += 1;
-                }
+            return Ok(None);
+        }
+        self.steps.push(SelectionStep {
+            camera: c,
+            parameter: parameter.clone(),
+            removed: true,
+            reason: format!(
+                "removed: {screen}; F test of the removal F = {f:.3}, p = {p:.3} ≥ α = {}",
+                options.significance
+            ),
+            t: best.t,
+            max_correlation: best.max_correlation,
+            f: Some(f),
+            p: Some(p),
+        });
+        *setups = trial_setups;
+        *state = trial_state;
+        *current = reduced;
+        let just_removed = parameter.clone();
+        self.removed.push(Removed {
+            camera: c,
+            term: best.term,
+            parameter,
+            partners: best.partners,
+        });
+        Ok(Some(just_removed))
+    }
+
+    /// Re-entry of earlier removals that were correlated with `just_removed`: each is freed
+    /// again and kept when that lowers `vᵀv` significantly (F test); either way it is not
+    /// tested again.
+    fn reenter_correlated(
+        &mut self,
+        setups: &mut Vec<CameraSetup>,
+        state: &mut FitState,
+        current: &mut FitOutcome,
+        just_removed: &str,
+    ) -> Result<()> {
+        let options = self.options;
+        let mut k = 0;
+        while k + 1 < self.removed.len() {
+            let r = &self.removed[k];
+            if !r.partners.iter().any(|p| p == just_removed)
+                || self.kept.contains(&(r.camera, r.term))
+            {
+                k += 1;
+                continue;
+            }
+            let (rc, rt) = (r.camera, r.term);
+            let mut with_setups = setups.clone();
+            with_setups[rc].spec.distortion[rt] = true;
+            let mut with_state = state.clone();
+            let with = fit(
+                self.data,
+                &with_setups,
+                self.layout,
+                &mut with_state,
+                self.loss,
+                self.solve_options,
+            )?;
+            let nu2 = with
+                .report
+                .residual_rows
+                .saturating_sub(with.report.parameters)
+                .max(1) as f64;
+            let (s1, s2) = (
+                2.0 * current.report.final_cost,
+                2.0 * with.report.final_cost,
+            );
+            let f = f_statistic(s1, s2, nu2);
+            let p = f_p_value(f, 1.0, nu2);
+            self.kept.insert((rc, rt));
+            if p < options.significance {
+                self.steps.push(SelectionStep {
+                    camera: rc,
+                    parameter: self.removed[k].parameter.clone(),
+                    removed: false,
+                    reason: format!(
+                        "re-entered: with {just_removed} removed, freeing it again lowers                              vᵀv by F = {f:.3} (p = {p:.2e} < α = {})",
+                        options.significance
+                    ),
+                    t: f64::NAN,
+                    max_correlation: None,
+                    f: Some(f),
+                    p: Some(p),
+                });
+                *setups = with_setups;
+                *state = with_state;
+                *current = with;
+                self.removed.remove(k);
+            } else {
+                k += 1;
             }
         }
+        Ok(())
     }
-    Ok((current, steps))
 }
