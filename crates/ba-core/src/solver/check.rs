@@ -91,130 +91,167 @@ pub fn jacobian_with(problem: &Problem, rel: f64, abs: f64) -> Result<JacobianCh
     };
     let mut values = problem.values.clone();
     for c in 0..st.nc {
-        let b = st.c_block[c] as usize;
-        debug_assert_eq!(st.role[b], Role::C(c as u32));
-        let k = st.c_dim[c];
-        let touching: Vec<(usize, usize)> = st.c_res[st.c_res_start[c]..st.c_res_start[c + 1]]
-            .iter()
-            .map(|&(ri, si)| (ri as usize, si as usize))
-            .collect();
-        let rows: usize = touching
-            .iter()
-            .map(|&(ri, _)| st.res[ri].dim as usize)
-            .sum();
-        let mut analytic = DMatrix::zeros(rows, k);
-        let mut row = 0;
-        for &(ri, si) in &touching {
-            let dim = st.res[ri].dim as usize;
-            let off = st.slots[si].jac;
-            for i in 0..dim {
-                for j in 0..k {
-                    analytic[(row + i, j)] = jac[off + i * k + j];
-                }
-            }
-            row += dim;
-        }
-        let (o, len) = (st.blk_off[b], st.blk_len[b] as usize);
-        let x0 = problem.values[o..o + len].to_vec();
-        let manifold = problem.blocks[b].manifold;
-        let n = st.blk_tangent[b] as usize;
-        let map = st.maps[b].clone();
-        let cell = std::cell::RefCell::new(&mut values);
-        let f = |delta: &DVector<f64>| -> DVector<f64> {
-            let mut natural = vec![0.0; n];
-            match &map {
-                None => natural.copy_from_slice(delta.as_slice()),
-                Some(a) => {
-                    for i in 0..n {
-                        natural[i] = (0..k).map(|j| a[i * k + j] * delta[j]).sum();
-                    }
-                }
-            }
-            let mut v = cell.borrow_mut();
-            manifold.plus(&x0, &natural, &mut v[o..o + len]);
-            let mut out = DVector::zeros(rows);
-            let mut row = 0;
-            for &(ri, _) in &touching {
-                let dim = st.res[ri].dim as usize;
-                residual_at(
-                    problem,
-                    &st,
-                    ri,
-                    &v,
-                    &mut out.as_mut_slice()[row..row + dim],
-                );
-                row += dim;
-            }
-            v[o..o + len].copy_from_slice(&x0);
-            out
-        };
-        let f_max = {
-            let mut out = [0.0; 16];
-            let mut m = 1.0f64;
-            for &(ri, _) in &touching {
-                let dim = st.res[ri].dim as usize;
-                residual_at(problem, &st, ri, &problem.values, &mut out[..dim]);
-                m = out[..dim].iter().fold(m, |a, x| a.max(x.abs()));
-            }
-            m
-        };
-        // The spread against twice the step: where the two disagree, rounding inside the
-        // residual (e.g. world coordinates far larger than the residuals) is above the bound
-        // below; a wrong analytic Jacobian differs from both by the same amount and is still
-        // caught.
-        let (numeric, spread) = numeric_jacobian_dyn_with_spread(f, &DVector::zeros(k));
-        out.entries += rows * k;
-        for (a, nv) in analytic.iter().zip(numeric.iter()) {
-            let e = (a - nv).abs();
-            out.max_abs_error = out.max_abs_error.max(e);
-            out.max_rel_error = out.max_rel_error.max(e / a.abs().max(nv.abs()).max(1.0));
-        }
-        // Column scaling: rounding in the differences is relative to the column's magnitude,
-        // with a floor at the rounding bound of central differences, 10·ε·max|r|/h (a column
-        // far smaller than that is compared on an absolute basis).
-        let noise = 10.0 * f64::EPSILON * f_max / crate::diff::FD_STEP;
-        let mut scaled_a = analytic.clone();
-        let mut scaled_n = numeric.clone();
-        for j in 0..k {
-            // The spread bounds the step-h differences' own error (with margin 4).
-            let spread = spread.column(j).amax();
-            let m = analytic
-                .column(j)
-                .amax()
-                .max(numeric.column(j).amax())
-                .max(noise / abs)
-                .max(4.0 * spread / abs);
-            if m > 0.0 {
-                scaled_a.column_mut(j).scale_mut(1.0 / m);
-                scaled_n.column_mut(j).scale_mut(1.0 / m);
-            }
-        }
-        if let Some((i, j, _, _)) = worst_jacobian_entry(&scaled_a, &scaled_n, rel, abs) {
-            let (a, nv) = (analytic[(i, j)], numeric[(i, j)]);
-            out.failed_blocks += 1;
-            if out.worst.is_none() {
-                let mut acc = 0;
-                let mut which = (0, 0);
-                for &(ri, _) in &touching {
-                    let dim = st.res[ri].dim as usize;
-                    if i < acc + dim {
-                        which = (ri, i - acc);
-                        break;
-                    }
-                    acc += dim;
-                }
-                out.worst = Some(JacobianMismatch {
-                    residual: ResidualId(st.res[which.0].index),
-                    row: which.1,
-                    block: BlockId(b as u32),
-                    coordinate: j,
-                    analytic: a,
-                    numeric: nv,
-                });
-            }
-        }
+        check_block(problem, &st, &jac, c, &mut values, (rel, abs), &mut out);
     }
     Ok(out)
+}
+
+/// Checks reduced block `c`'s columns over the residuals touching it, adding to `out`.
+fn check_block(
+    problem: &Problem,
+    st: &Structure,
+    jac: &[f64],
+    c: usize,
+    values: &mut Vec<f64>,
+    (rel, abs): (f64, f64),
+    out: &mut JacobianCheck,
+) {
+    let b = st.c_block[c] as usize;
+    debug_assert_eq!(st.role[b], Role::C(c as u32));
+    let k = st.c_dim[c];
+    let touching: Vec<(usize, usize)> = st.c_res[st.c_res_start[c]..st.c_res_start[c + 1]]
+        .iter()
+        .map(|&(ri, si)| (ri as usize, si as usize))
+        .collect();
+    let rows: usize = touching
+        .iter()
+        .map(|&(ri, _)| st.res[ri].dim as usize)
+        .sum();
+    let analytic = analytic_block(st, jac, &touching, rows, k);
+    let f_max = largest_residual(problem, st, &touching);
+    // The spread against twice the step: where the two disagree, rounding inside the
+    // residual (e.g. world coordinates far larger than the residuals) is above the bound
+    // below; a wrong analytic Jacobian differs from both by the same amount and is still
+    // caught.
+    let (numeric, spread) = numeric_block(problem, st, b, k, &touching, rows, values);
+    out.entries += rows * k;
+    for (a, nv) in analytic.iter().zip(numeric.iter()) {
+        let e = (a - nv).abs();
+        out.max_abs_error = out.max_abs_error.max(e);
+        out.max_rel_error = out.max_rel_error.max(e / a.abs().max(nv.abs()).max(1.0));
+    }
+    // Column scaling: rounding in the differences is relative to the column's magnitude,
+    // with a floor at the rounding bound of central differences, 10·ε·max|r|/h (a column
+    // far smaller than that is compared on an absolute basis).
+    let noise = 10.0 * f64::EPSILON * f_max / crate::diff::FD_STEP;
+    let mut scaled_a = analytic.clone();
+    let mut scaled_n = numeric.clone();
+    for j in 0..k {
+        // The spread bounds the step-h differences' own error (with margin 4).
+        let spread = spread.column(j).amax();
+        let m = analytic
+            .column(j)
+            .amax()
+            .max(numeric.column(j).amax())
+            .max(noise / abs)
+            .max(4.0 * spread / abs);
+        if m > 0.0 {
+            scaled_a.column_mut(j).scale_mut(1.0 / m);
+            scaled_n.column_mut(j).scale_mut(1.0 / m);
+        }
+    }
+    if let Some((i, j, _, _)) = worst_jacobian_entry(&scaled_a, &scaled_n, rel, abs) {
+        out.failed_blocks += 1;
+        if out.worst.is_none() {
+            let mut acc = 0;
+            let mut which = (0, 0);
+            for &(ri, _) in &touching {
+                let dim = st.res[ri].dim as usize;
+                if i < acc + dim {
+                    which = (ri, i - acc);
+                    break;
+                }
+                acc += dim;
+            }
+            out.worst = Some(JacobianMismatch {
+                residual: ResidualId(st.res[which.0].index),
+                row: which.1,
+                block: BlockId(b as u32),
+                coordinate: j,
+                analytic: analytic[(i, j)],
+                numeric: numeric[(i, j)],
+            });
+        }
+    }
+}
+
+/// The engine's stored Jacobian columns of one block over the residuals `touching` it
+/// (`(residual, slot)` pairs), stacked.
+fn analytic_block(
+    st: &Structure,
+    jac: &[f64],
+    touching: &[(usize, usize)],
+    rows: usize,
+    k: usize,
+) -> DMatrix<f64> {
+    let mut analytic = DMatrix::zeros(rows, k);
+    let mut row = 0;
+    for &(ri, si) in touching {
+        let dim = st.res[ri].dim as usize;
+        let off = st.slots[si].jac;
+        for i in 0..dim {
+            for j in 0..k {
+                analytic[(row + i, j)] = jac[off + i * k + j];
+            }
+        }
+        row += dim;
+    }
+    analytic
+}
+
+/// `max(1, max |r|)` over the whitened residuals `touching` the block, at the current values.
+fn largest_residual(problem: &Problem, st: &Structure, touching: &[(usize, usize)]) -> f64 {
+    let mut out = [0.0; 16];
+    let mut m = 1.0f64;
+    for &(ri, _) in touching {
+        let dim = st.res[ri].dim as usize;
+        residual_at(problem, st, ri, &problem.values, &mut out[..dim]);
+        m = out[..dim].iter().fold(m, |a, x| a.max(x.abs()));
+    }
+    m
+}
+
+/// Central differences of `δ ↦ [r_i(x ⊞ Aδ)/σ_i]` over the residuals `touching` block `b`
+/// at `δ = 0`, with their spread against twice the step; `values` is the scratch copy of
+/// the problem's values, restored on return.
+fn numeric_block(
+    problem: &Problem,
+    st: &Structure,
+    b: usize,
+    k: usize,
+    touching: &[(usize, usize)],
+    rows: usize,
+    values: &mut Vec<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (o, len) = (st.blk_off[b], st.blk_len[b] as usize);
+    let x0 = problem.values[o..o + len].to_vec();
+    let manifold = problem.blocks[b].manifold;
+    let n = st.blk_tangent[b] as usize;
+    let map = st.maps[b].clone();
+    let cell = std::cell::RefCell::new(values);
+    let f = |delta: &DVector<f64>| -> DVector<f64> {
+        let mut natural = vec![0.0; n];
+        match &map {
+            None => natural.copy_from_slice(delta.as_slice()),
+            Some(a) => {
+                for i in 0..n {
+                    natural[i] = (0..k).map(|j| a[i * k + j] * delta[j]).sum();
+                }
+            }
+        }
+        let mut v = cell.borrow_mut();
+        manifold.plus(&x0, &natural, &mut v[o..o + len]);
+        let mut out = DVector::zeros(rows);
+        let mut row = 0;
+        for &(ri, _) in touching {
+            let dim = st.res[ri].dim as usize;
+            residual_at(problem, st, ri, &v, &mut out.as_mut_slice()[row..row + dim]);
+            row += dim;
+        }
+        v[o..o + len].copy_from_slice(&x0);
+        out
+    };
+    numeric_jacobian_dyn_with_spread(f, &DVector::zeros(k))
 }
 
 /// Whitened residual `ri` (evaluation order) at `values`; NaN when it cannot be evaluated.
