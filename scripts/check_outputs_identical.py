@@ -51,6 +51,12 @@ REPO = Path(__file__).resolve().parent.parent
 DELIBERATE: dict[str, str] = {
     "calibrate-error-one-view-stereo-sim": "#15/#16 exit codes: one view that is usable in "
     "itself but does not determine the intrinsics exits 1 like the mono case (was 2)",
+    "undistort-points-all-fail": "#15 no result: when every point fails to undistort, exit 1 "
+    "and nothing written (was exit 0 and an observations file without points)",
+    "calibrate-error-missing-file": "#15 messages: the OS error printed once (was twice)",
+    "calibrate-error-output-dir": "#15 messages: the OS error printed once (was twice)",
+    "adjust-error-missing": "#15 messages: the OS error printed once (was twice)",
+    "trajectory-error-calibration-missing": "#15 messages: the OS error printed once (was twice)",
     "trajectory-sparse-compare": "#15 messages: a rank deficiency without block names no longer "
     "prints an empty list (`problem:  move` became `problem: move`)",
 }

@@ -50,9 +50,13 @@ pub fn code(err: &anyhow::Error) -> u8 {
 /// Prints the error chain once on stderr and returns its exit code.
 pub fn report(err: &anyhow::Error) -> ExitCode {
     for cause in err.chain() {
-        if let Some(io) = cause.downcast_ref::<std::io::Error>()
-            && io.kind() == std::io::ErrorKind::BrokenPipe
-        {
+        let kind = match cause.downcast_ref::<std::io::Error>() {
+            Some(io) => Some(io.kind()),
+            None => cause
+                .downcast_ref::<ba_core::Error>()
+                .and_then(ba_core::Error::io_kind),
+        };
+        if kind == Some(std::io::ErrorKind::BrokenPipe) {
             return ExitCode::SUCCESS;
         }
     }

@@ -72,14 +72,15 @@ pub enum Error {
     /// A numerical factorisation or iteration failed.
     #[error("numerical failure: {0}")]
     Numerical(String),
-    /// An I/O error, with the file it concerned.
-    #[error("{path}: {source}")]
+    /// An I/O error, with the file it concerned. The message includes the OS error, which is
+    /// therefore not also given as the error's `source()` (a report of the chain would print it
+    /// twice); [`Error::io_kind`] tells its kind.
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A camera's intrinsics cannot be initialised from its views: `cause` is the
     /// initialisation's error, `view_problems` what makes individual views unusable ("frame
@@ -170,10 +171,19 @@ impl Error {
     }
 
     /// An I/O error about `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            error,
+        }
+    }
+
+    /// The kind of the I/O error this is (or wraps, [`Error::In`]), if it is one.
+    pub fn io_kind(&self) -> Option<std::io::ErrorKind> {
+        match self {
+            Error::Io { error, .. } => Some(error.kind()),
+            Error::In { error, .. } => error.io_kind(),
+            _ => None,
         }
     }
 }

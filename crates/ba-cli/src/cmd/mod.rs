@@ -4,6 +4,7 @@ pub mod adjust;
 pub mod calibrate;
 pub mod reconstruct;
 pub mod simulate;
+pub mod solve_flags;
 pub mod trajectory;
 pub mod undistort;
 

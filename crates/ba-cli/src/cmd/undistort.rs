@@ -30,24 +30,24 @@
 //! `--output` (PNG keeps 16 bits). `--camera` may be omitted when the calibration has one
 //! camera. The image must have the calibration's size.
 //!
-//! The summary goes to stderr; `--json` prints a `bacal.undistort-report/1` document on stdout:
-//! `{"format", "mode": "points"|"image", "coordinates": "pixels"|"normalized", "cameras":
-//! {name: {"fx", "fy", "cx", "cy", "width", "height", "alpha", "valid_roi"}}, "points",
-//! "undistorted", "failed", "failures": [{"frame", "camera", "id", "uv", "reason"}],
-//! "valid_pixels" (images)}`.
+//! The summary goes to stderr; `--json` prints a `bacal.undistort-report/1` document on stdout
+//! (specified in `docs/FORMATS.md`). The work is [`ba_core::undistort::observations`] and
+//! [`ba_core::undistort::remap`]; this module parses the flags and prints. When every point
+//! fails, nothing is written and the command exits 1 (no result).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ba_core::camera::{Camera, CameraModel, Pinhole};
-use ba_core::io::calibration::{self, CalibratedCamera, Calibration};
-use ba_core::io::observations::{self, CameraIdx, CameraSpec, Frame, Observations, View};
-use ba_core::io::{atomic, json as bjson};
-use ba_core::reconstruct::{Rig, RigCamera};
-use ba_core::undistort::{self, NewCamera, PixelRect};
-use indexmap::IndexMap;
-use nalgebra::Vector2;
-use serde_json::{Map, Value, json};
+use ba_core::camera::CameraModel;
+use ba_core::io::calibration::{self, Calibration};
+use ba_core::io::{atomic, json as bjson, observations};
+use ba_core::reconstruct::Rig;
+use ba_core::undistort::observations::{
+    CameraPlan, UndistortOptions, cameras_report, coordinates, failures_value, new_cameras_value,
+    observations_value, plan_camera, undistort_observations,
+};
+use ba_core::undistort::{self};
+use serde_json::{Value, json};
 
 fn unit_interval(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -101,11 +101,14 @@ pub struct Args {
     pub json: bool,
 }
 
-/// One camera's undistortion: its source and its new camera.
-struct Plan<'a> {
-    source: &'a RigCamera,
-    calibrated: &'a CalibratedCamera,
-    new: NewCamera,
+impl Args {
+    fn options(&self) -> UndistortOptions {
+        UndistortOptions {
+            alpha: self.alpha,
+            size: self.size,
+            normalized: self.normalized,
+        }
+    }
 }
 
 /// Runs `bacal undistort`.
@@ -125,270 +128,51 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plan<'a>(
-    args: &Args,
-    cal: &'a Calibration,
-    rig: &'a Rig,
-    name: &str,
-    size: (u32, u32),
-) -> anyhow::Result<Plan<'a>> {
-    let k = rig.index(name).with_context(|| {
-        format!(
-            "{}: the calibration has no camera `{name}` (it has {})",
-            args.calibration.display(),
-            rig.names().join(", ")
-        )
-    })?;
-    let source = &rig.cameras[k];
-    if (source.width, source.height) != size {
-        anyhow::bail!(
-            "camera `{name}`: the input is {}×{} pixels but the calibration's images are {}×{}",
-            size.0,
-            size.1,
-            source.width,
-            source.height
-        );
-    }
-    let new = if args.normalized {
-        NewCamera {
-            camera: Pinhole::from_params(&[1.0, 1.0, 0.0, 0.0])?,
-            width: source.width,
-            height: source.height,
-            alpha: None,
-            valid_roi: None,
-        }
-    } else {
-        undistort::optimal_new_camera(
-            &source.camera,
-            source.width,
-            source.height,
-            args.alpha,
-            args.size,
-        )
-        .with_context(|| format!("camera `{name}`"))?
-    };
-    Ok(Plan {
-        source,
-        calibrated: &cal.cameras[k],
-        new,
-    })
-}
-
-fn roi_value(roi: &Option<PixelRect>) -> Value {
-    roi.map_or(Value::Null, |r| json!([r.x0, r.y0, r.x1, r.y1]))
-}
-
-fn camera_report(plans: &[Plan<'_>]) -> Value {
-    let mut m = Map::new();
-    for p in plans {
-        let k = p.new.camera.params();
-        m.insert(
-            p.source.name.clone(),
-            json!({"fx": k[0], "fy": k[1], "cx": k[2], "cy": k[3],
-                   "width": p.new.width, "height": p.new.height,
-                   "alpha": p.new.alpha, "valid_roi": roi_value(&p.new.valid_roi)}),
-        );
-    }
-    Value::Object(m)
-}
-
-/// Writes the new cameras as a `bacal.calibration/1` document.
-fn write_new_cameras(path: &Path, cal: &Calibration, plans: &[Plan<'_>]) -> anyhow::Result<()> {
-    let cameras = plans
-        .iter()
-        .map(|p| {
-            let k = p.new.camera.params();
-            CalibratedCamera {
-                name: p.source.name.clone(),
-                width: p.new.width,
-                height: p.new.height,
-                model: "pinhole".into(),
-                intrinsics: ["fx", "fy", "cx", "cy"]
-                    .iter()
-                    .zip(k.iter())
-                    .map(|(n, v)| ((*n).to_string(), *v))
-                    .collect(),
-                constants: IndexMap::new(),
-                std: IndexMap::new(),
-                fixed: Vec::new(),
-                rig_from_camera: p.calibrated.rig_from_camera,
-                rms_px: None,
-            }
-        })
-        .collect();
-    let doc = Calibration {
-        units: cal.units.clone(),
-        rms_px: None,
-        sigma0: None,
-        observations: None,
-        parameters: None,
-        cameras,
-        frames: Vec::new(),
-        correlations: Vec::new(),
-        warnings: Vec::new(),
-        covariance: None,
-    };
-    let mut value = calibration::to_value(&doc)?;
-    if let Some(Value::Object(cams)) = value.get_mut("cameras") {
-        for p in plans {
-            if let Some(Value::Object(c)) = cams.get_mut(&p.source.name) {
-                c.insert(
-                    "undistortion".into(),
-                    json!({"source_model": p.source.camera.model_name(),
-                           "alpha": p.new.alpha,
-                           "valid_roi": roi_value(&p.new.valid_roi)}),
-                );
-            }
-        }
-    }
+/// Writes the new cameras (`--new-camera`).
+fn write_new_cameras(
+    path: &Path,
+    cal: &Calibration,
+    rig: &Rig,
+    plans: &[CameraPlan],
+) -> anyhow::Result<()> {
+    let value = new_cameras_value(cal, rig, plans)?;
     atomic::write_atomic(path, bjson::to_pretty_string(&value).as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
-/// A point that could not be undistorted.
-struct PointFailure {
-    frame: String,
-    camera: String,
-    id: u32,
-    uv: Vector2<f64>,
-    reason: String,
-}
-
 fn run_points(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::Result<Value> {
     let obs = observations::read_file(path)
         .with_context(|| format!("reading observations {}", path.display()))?;
-    let selected: Vec<CameraIdx> = match &args.camera {
-        Some(name) => vec![obs.camera_index(name).with_context(|| {
-            format!(
-                "{}: the observations have no camera `{name}`",
-                path.display()
-            )
-        })?],
-        None => (0..obs.cameras.len() as u32).map(CameraIdx).collect(),
-    };
-    let mut plans = Vec::with_capacity(selected.len());
-    for idx in &selected {
-        let spec = obs.camera(*idx);
-        plans.push(
-            plan(args, cal, rig, &spec.name, (spec.width, spec.height))
-                .with_context(|| format!("undistorting {}", path.display()))?,
-        );
-    }
-    // Old camera index → position in `selected`.
-    let new_index = |c: CameraIdx| selected.iter().position(|s| *s == c);
-    let (mut total, mut failures) = (0usize, Vec::new());
-    let mut frames = Vec::with_capacity(obs.frames.len());
-    for frame in &obs.frames {
-        let mut views = Vec::new();
-        for view in &frame.views {
-            let Some(k) = new_index(view.camera) else {
-                continue;
-            };
-            let p = &plans[k];
-            let src_k = undistort::pinhole_part(&p.source.camera)
-                .map(|c| c.params())
-                .unwrap_or_else(|| p.new.camera.params());
-            let scale = (p.new.camera.params()[0] * p.new.camera.params()[1]).sqrt()
-                / (src_k[0] * src_k[1]).sqrt();
-            let mut points = Vec::with_capacity(view.points.len());
-            for pt in &view.points {
-                total += 1;
-                match undistort::to_pinhole(&p.source.camera, &p.new.camera, &pt.uv_px) {
-                    Ok(uv) => points.push(observations::ImagePoint {
-                        id: pt.id,
-                        uv_px: uv,
-                    }),
-                    Err(e) => failures.push(PointFailure {
-                        frame: frame.id.clone(),
-                        camera: p.source.name.clone(),
-                        id: pt.id.0,
-                        uv: pt.uv_px,
-                        reason: e.to_string(),
-                    }),
-                }
-            }
-            let sigma_px = if (scale - 1.0).abs() < 1e-12 {
-                view.sigma_px
-            } else {
-                Some(view.sigma_px_or_default() * scale)
-            };
-            views.push(View {
-                camera: CameraIdx(k as u32),
-                target: view.target,
-                image: None,
-                sigma_px,
-                points,
-            });
-        }
-        if !views.is_empty() {
-            frames.push(Frame {
-                id: frame.id.clone(),
-                time_s: frame.time_s,
-                views,
-            });
-        }
-    }
-    if frames.is_empty() {
-        anyhow::bail!("{}: no view of the chosen camera(s)", path.display());
-    }
-    let out = Observations {
-        units: obs.units.clone(),
-        targets: obs.targets.clone(),
-        cameras: plans
-            .iter()
-            .map(|p| CameraSpec {
-                name: p.source.name.clone(),
-                width: p.new.width,
-                height: p.new.height,
-                model: Some("pinhole".into()),
-            })
-            .collect(),
-        frames,
-        reference_camera: obs
-            .reference_camera
-            .and_then(new_index)
-            .map(|k| CameraIdx(k as u32)),
-    };
-    let coordinates = if args.normalized {
-        "normalized"
-    } else {
-        "pixels"
-    };
-    let failures_json: Vec<Value> = failures
-        .iter()
-        .map(|f| {
-            json!({"frame": f.frame, "camera": f.camera, "id": f.id,
-                   "uv": [f.uv.x, f.uv.y], "reason": f.reason})
-        })
-        .collect();
-    let mut value = observations::to_value(&out)?;
-    if let Value::Object(m) = &mut value {
-        m.insert(
-            "undistortion".into(),
-            json!({"calibration": args.calibration.display().to_string(),
-                   "coordinates": coordinates,
-                   "alpha": args.alpha,
-                   "failures": failures_json.clone()}),
-        );
-    }
+    let options = args.options();
+    let u = undistort_observations(
+        &obs,
+        path,
+        rig,
+        &args.calibration,
+        args.camera.as_deref(),
+        &options,
+    )?;
+    let value = observations_value(&u, &args.calibration.display().to_string(), &options)?;
     atomic::write_atomic(&args.output, bjson::to_pretty_string(&value).as_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
     if let Some(nc) = &args.new_camera {
-        write_new_cameras(nc, cal, &plans)?;
+        write_new_cameras(nc, cal, rig, &u.plans)?;
     }
 
+    let (total, failures, coordinates) = (u.points, &u.failures, coordinates(&options));
     eprintln!(
         "bacal undistort: {} of {total} points undistorted ({coordinates}), {} failed",
         total - failures.len(),
         failures.len()
     );
-    for p in &plans {
+    for p in &u.plans {
         let k = p.new.camera.params();
+        let source = p.source(rig);
         eprintln!(
             "  camera {}: {} → pinhole fx {:.6} fy {:.6} cx {:.6} cy {:.6} ({}×{})",
-            p.source.name,
-            p.source.camera.model_name(),
+            source.name,
+            source.camera.model_name(),
             k[0],
             k[1],
             k[2],
@@ -414,11 +198,11 @@ fn run_points(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow:
         "format": "bacal.undistort-report/1",
         "mode": "points",
         "coordinates": coordinates,
-        "cameras": camera_report(&plans),
+        "cameras": cameras_report(rig, &u.plans),
         "points": total,
         "undistorted": total - failures.len(),
         "failed": failures.len(),
-        "failures": failures_json,
+        "failures": failures_value(failures),
     }))
 }
 
@@ -433,13 +217,14 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
         ),
     };
     let image = image::open(path).with_context(|| format!("reading image {}", path.display()))?;
-    let plan = plan(args, cal, rig, &name, (image.width(), image.height()))
+    let size = (image.width(), image.height());
+    let plan = plan_camera(rig, &args.calibration, &name, size, &args.options())
         .with_context(|| format!("undistorting {}", path.display()))?;
-    let source: &Camera = &plan.source.camera;
+    let source = plan.source(rig);
     let map = undistort::undistortion_map(
-        source,
-        plan.source.width,
-        plan.source.height,
+        &source.camera,
+        source.width,
+        source.height,
         &plan.new.camera,
         plan.new.width,
         plan.new.height,
@@ -458,7 +243,7 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
         .with_context(|| format!("writing {}", args.output.display()))?;
     let plans = [plan];
     if let Some(nc) = &args.new_camera {
-        write_new_cameras(nc, cal, &plans)?;
+        write_new_cameras(nc, cal, rig, &plans)?;
     }
     let valid = map.valid_count();
     let k = plans[0].new.camera.params();
@@ -467,7 +252,7 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
         path.display(),
         image.width(),
         image.height(),
-        plans[0].source.camera.model_name(),
+        source.camera.model_name(),
         args.output.display(),
         plans[0].new.width,
         plans[0].new.height,
@@ -480,7 +265,7 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
     Ok(json!({
         "format": "bacal.undistort-report/1",
         "mode": "image",
-        "cameras": camera_report(&plans),
+        "cameras": cameras_report(rig, &plans),
         "valid_pixels": valid,
         "pixels": map.source.len(),
     }))

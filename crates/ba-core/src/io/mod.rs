@@ -15,3 +15,4 @@ pub mod observations;
 pub mod points;
 pub mod pose;
 pub mod summary;
+pub mod truth;

@@ -18,6 +18,7 @@
 //! model (looking down `−z`) is not supported.
 
 pub mod new_camera;
+pub mod observations;
 pub mod points;
 pub mod remap;
 

@@ -57,8 +57,10 @@
 
 pub mod align;
 pub mod build;
+pub mod compare;
 pub mod data;
 pub mod exclusions;
+pub mod input;
 pub mod norm;
 pub mod prior;
 pub mod residuals;
@@ -73,6 +75,7 @@ pub use align::{PoseErrors, Similarity, pose_errors};
 pub use build::{BuildOptions, Intrinsics, Model, PoseBlocks, TrajectoryProblem, build};
 pub use data::{FrameData, MovingCamera, Observation, PointData};
 pub use exclusions::{Exclusions, FrameExclusion};
+pub use input::{InputKind, LoadOptions, Loaded, truth_poses};
 pub use prior::{AngularAccelerationPrior, LinearAccelerationPrior, MotionPrior};
 pub use solution::{Reprojection, Solution, Trajectory};
 pub use solve::{Adjusted, adjust};

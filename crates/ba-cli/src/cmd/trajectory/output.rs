@@ -20,7 +20,7 @@ use ba_spline::knots::UniformKnots;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::{Map, Value, json};
 
-use super::input::Loaded;
+use ba_spline::adjust::Loaded;
 
 /// The `"format"` of trajectory documents.
 pub const FORMAT: &str = "bacal.trajectory/1";
