@@ -18,14 +18,14 @@
 
 pub mod data;
 pub mod document;
-pub mod fit;
+pub(crate) mod fit;
 pub mod ftest;
-pub mod initial;
+pub(crate) mod initial;
 pub mod model;
 pub mod opencv_yaml;
-pub mod quality;
-pub mod residual;
-pub mod rig;
+pub(crate) mod quality;
+pub(crate) mod residual;
+pub(crate) mod rig;
 pub mod select;
 pub mod text;
 
@@ -35,9 +35,11 @@ mod pipeline;
 mod tests;
 
 pub use data::CalibrationData;
+pub use fit::{CameraSetup, Layout};
 pub use model::{Family, FixedParam, ModelRequest, ModelSpec};
 pub use pipeline::{
     CalibrateOptions, Calibrated, CameraResult, ExcludedView, FrameResult, LogLevel, Totals,
     ViewStat, calibrate, calibrate_with_log,
 };
+pub use quality::{ObservationResidual, Quality};
 pub use select::SelectionStep;

@@ -56,15 +56,15 @@
 //! images and leaves the gauge unchanged ([`prior`]).
 
 pub mod align;
-pub mod build;
+pub(crate) mod build;
 pub mod compare;
-pub mod data;
+pub(crate) mod data;
 pub mod exclusions;
 pub mod input;
 pub mod norm;
 pub mod prior;
-pub mod residuals;
-pub mod solution;
+pub(crate) mod residuals;
+pub(crate) mod solution;
 pub mod solve;
 pub mod spacing;
 
