@@ -48,7 +48,24 @@ pub(crate) fn check(
     threads: usize,
 ) -> Result<()> {
     let tol = options.rank_tolerance;
-    // 1. Unobserved blocks.
+    check_observed(problem, st)?;
+    let mut sys = System::new(st);
+    eliminated_blocks(st, r, jac, &mut sys);
+    check_eliminated(problem, st, &sys, tol)?;
+    if st.nc == 0 {
+        return Ok(());
+    }
+    // 3. Reduced system.
+    if !damp_eliminated(st, &mut sys, Damping::NONE) {
+        return Err(Error::rank_deficient("an eliminated block is singular"));
+    }
+    build(st, r, jac, &mut sys, Damping::NONE);
+    unit_diagonal(problem, st, &mut sys.s)?;
+    check_reduced(problem, st, &sys.s, options, threads)
+}
+
+/// 1. Every free block is touched by a residual.
+fn check_observed(problem: &Problem, st: &Structure) -> Result<()> {
     let mut touched = vec![false; problem.blocks.len()];
     for s in &st.slots {
         if s.rdim > 0 {
@@ -65,9 +82,11 @@ pub(crate) fn check(
             "not touched by any residual (fix them or remove them)",
         ));
     }
-    // 2. Eliminated blocks.
-    let mut sys = System::new(st);
-    eliminated_blocks(st, r, jac, &mut sys);
+    Ok(())
+}
+
+/// 2. Every eliminated block's undamped `V_j` has a scaled pivot of at least `tol`.
+fn check_eliminated(problem: &Problem, st: &Structure, sys: &System, tol: f64) -> Result<()> {
     let mut work = vec![0.0; 1024];
     let mut singular = Vec::new();
     for j in 0..st.ne {
@@ -84,14 +103,12 @@ pub(crate) fn check(
             "not determined by their residuals (e.g. a point seen by a single camera)",
         ));
     }
-    if st.nc == 0 {
-        return Ok(());
-    }
-    // 3. Reduced system.
-    if !damp_eliminated(st, &mut sys, Damping::NONE) {
-        return Err(Error::rank_deficient("an eliminated block is singular"));
-    }
-    build(st, r, jac, &mut sys, Damping::NONE);
+    Ok(())
+}
+
+/// Scales `S` (in place) to a unit diagonal; a zero or non-finite diagonal entry names its
+/// block.
+fn unit_diagonal(problem: &Problem, st: &Structure, s: &mut [f64]) -> Result<()> {
     let n = st.nc_scalar();
     let mut scale = vec![0.0; n];
     let mut zero_diag = Vec::new();
@@ -99,7 +116,7 @@ pub(crate) fn check(
         let d = st.c_dim[b];
         let off = st.s_block(b as u32, b).unwrap_or(0);
         for q in 0..d {
-            let h = sys.s[off + q * d + q];
+            let h = s[off + q * d + q];
             if h > 0.0 && h.is_finite() {
                 scale[st.c_off[b] + q] = 1.0 / h.sqrt();
             } else {
@@ -123,11 +140,24 @@ pub(crate) fn check(
             let off = st.s_off[p];
             for l in 0..db {
                 for rr in 0..da {
-                    sys.s[off + l * da + rr] *= scale[st.c_off[a] + rr] * scale[st.c_off[b] + l];
+                    s[off + l * da + rr] *= scale[st.c_off[a] + rr] * scale[st.c_off[b] + l];
                 }
             }
         }
     }
+    Ok(())
+}
+
+/// 3. The unit-diagonal `S` factorises with pivots above `tol` and solves a random right-hand
+/// side; otherwise the blocks its solution moves most are named.
+fn check_reduced(
+    problem: &Problem,
+    st: &Structure,
+    s: &[f64],
+    options: &SolveOptions,
+    threads: usize,
+) -> Result<()> {
+    let (n, tol) = (st.nc_scalar(), options.rank_tolerance);
     let mut direct = if n <= options.dense_max_dim {
         Direct::dense(st, threads)
     } else {
@@ -136,12 +166,12 @@ pub(crate) fn check(
     let mut rng = crate::solver::seeded_rng(0x5eed);
     let b: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
     let mut x = b.clone();
-    let factored = direct.factor(st, &sys.s, Some(tol));
+    let factored = direct.factor(st, s, Some(tol));
     if factored {
         direct.solve(&mut x);
     }
     let mut sx = vec![0.0; n];
-    explicit_times(st, &sys.s, &x, &mut sx);
+    explicit_times(st, s, &x, &mut sx);
     let resid: f64 = sx
         .iter()
         .zip(&b)
