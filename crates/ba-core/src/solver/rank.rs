@@ -64,7 +64,7 @@ pub(crate) fn check(
     check_reduced(problem, st, &sys.s, options, threads)
 }
 
-/// 1. Every free block is touched by a residual.
+/// Test 1: every free block is touched by a residual.
 fn check_observed(problem: &Problem, st: &Structure) -> Result<()> {
     let mut touched = vec![false; problem.blocks.len()];
     for s in &st.slots {
@@ -85,7 +85,7 @@ fn check_observed(problem: &Problem, st: &Structure) -> Result<()> {
     Ok(())
 }
 
-/// 2. Every eliminated block's undamped `V_j` has a scaled pivot of at least `tol`.
+/// Test 2: every eliminated block's undamped `V_j` has a scaled pivot of at least `tol`.
 fn check_eliminated(problem: &Problem, st: &Structure, sys: &System, tol: f64) -> Result<()> {
     let mut work = vec![0.0; 1024];
     let mut singular = Vec::new();
@@ -148,8 +148,8 @@ fn unit_diagonal(problem: &Problem, st: &Structure, s: &mut [f64]) -> Result<()>
     Ok(())
 }
 
-/// 3. The unit-diagonal `S` factorises with pivots above `tol` and solves a random right-hand
-/// side; otherwise the blocks its solution moves most are named.
+/// Test 3: the unit-diagonal `S` factorises with pivots above `tol` and solves a random
+/// right-hand side; otherwise the blocks its solution moves most are named.
 fn check_reduced(
     problem: &Problem,
     st: &Structure,

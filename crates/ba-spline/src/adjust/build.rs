@@ -251,75 +251,23 @@ pub fn build(data: &MovingCamera, options: &BuildOptions) -> Result<TrajectoryPr
 
     let mut problem = Problem::new();
     let camera = data.camera;
-    let intrinsics = problem.add_block(
-        "intrinsics",
-        BlockKind::Intrinsics,
-        Manifold::Euclidean,
-        &camera.params(),
-    )?;
-    match &options.intrinsics {
-        Intrinsics::Fixed => problem.set_fixed(intrinsics, true)?,
-        Intrinsics::Refine { fixed } => {
-            if !fixed.is_empty() {
-                problem.fix_coordinates(intrinsics, fixed)?;
-            }
-        }
-    }
-    let mut points = Vec::with_capacity(data.points.len());
-    for (p, point) in data.points.iter().enumerate() {
-        points.push(if point_in[p] {
-            Some(problem.add_block(
-                point_block_name(point.id),
-                BlockKind::Point,
-                Manifold::Euclidean,
-                point.xyz.as_slice(),
-            )?)
-        } else {
-            None
-        });
-    }
+    let intrinsics = add_intrinsics(&mut problem, &camera, &options.intrinsics)?;
+    let points = add_points(&mut problem, data, &point_in)?;
     let residual_options = |sigma_px: f64| ResidualOptions {
         sigma: sigma_px,
         loss: options.loss,
     };
 
     let (poses, gauge) = match model {
-        Model::PerFrame => {
-            let mut blocks = Vec::with_capacity(data.frames.len());
-            for (f, frame) in data.frames.iter().enumerate() {
-                blocks.push(if frame_in[f] {
-                    Some(problem.add_block(
-                        frame_block_name(&frame.name),
-                        BlockKind::CameraPose,
-                        Manifold::Pose,
-                        &pose_values(&frame.cam_from_world),
-                    )?)
-                } else {
-                    None
-                });
-            }
-            for &k in &used_observations {
-                let o = &data.observations[k];
-                let (Some(pose), Some(point)) = (blocks[o.frame], points[o.point]) else {
-                    continue;
-                };
-                problem.add_residual(
-                    PerFrameReprojection {
-                        camera,
-                        uv_px: o.uv_px,
-                    },
-                    &[pose, point, intrinsics],
-                    residual_options(o.sigma_px),
-                )?;
-            }
-            let kept: Vec<(BlockId, Pose)> = blocks
-                .iter()
-                .zip(&data.frames)
-                .filter_map(|(b, f)| b.map(|b| (b, f.cam_from_world)))
-                .collect();
-            let gauge = fix_pose_gauge(&mut problem, &kept, "frame")?;
-            (PoseBlocks::PerFrame(blocks), gauge)
-        }
+        Model::PerFrame => build_per_frame(
+            data,
+            &mut problem,
+            &used_observations,
+            &frame_in,
+            &points,
+            intrinsics,
+            &residual_options,
+        )?,
         Model::BSpline {
             knot_spacing_s,
             position_knot_spacing_s,
@@ -376,6 +324,99 @@ pub fn build(data: &MovingCamera, options: &BuildOptions) -> Result<TrajectoryPr
         gauge,
         motion_prior,
     })
+}
+
+/// The camera's intrinsics block, fixed or with the requested coordinates fixed.
+fn add_intrinsics(
+    problem: &mut Problem,
+    camera: &Camera,
+    intrinsics: &Intrinsics,
+) -> Result<BlockId> {
+    let id = problem.add_block(
+        "intrinsics",
+        BlockKind::Intrinsics,
+        Manifold::Euclidean,
+        &camera.params(),
+    )?;
+    match intrinsics {
+        Intrinsics::Fixed => problem.set_fixed(id, true)?,
+        Intrinsics::Refine { fixed } => {
+            if !fixed.is_empty() {
+                problem.fix_coordinates(id, fixed)?;
+            }
+        }
+    }
+    Ok(id)
+}
+
+/// One block per point kept (`None` for the excluded ones).
+fn add_points(
+    problem: &mut Problem,
+    data: &MovingCamera,
+    point_in: &[bool],
+) -> Result<Vec<Option<BlockId>>> {
+    let mut points = Vec::with_capacity(data.points.len());
+    for (p, point) in data.points.iter().enumerate() {
+        points.push(if point_in[p] {
+            Some(problem.add_block(
+                point_block_name(point.id),
+                BlockKind::Point,
+                Manifold::Euclidean,
+                point.xyz.as_slice(),
+            )?)
+        } else {
+            None
+        });
+    }
+    Ok(points)
+}
+
+/// The per-frame model: one pose block per kept frame, one reprojection per used
+/// observation, the gauge fixed on the frames.
+fn build_per_frame(
+    data: &MovingCamera,
+    problem: &mut Problem,
+    used_observations: &[usize],
+    frame_in: &[bool],
+    points: &[Option<BlockId>],
+    intrinsics: BlockId,
+    residual_options: &SigmaOptions<'_>,
+) -> Result<(PoseBlocks, String)> {
+    let camera = data.camera;
+    let mut blocks = Vec::with_capacity(data.frames.len());
+    for (f, frame) in data.frames.iter().enumerate() {
+        blocks.push(if frame_in[f] {
+            Some(problem.add_block(
+                frame_block_name(&frame.name),
+                BlockKind::CameraPose,
+                Manifold::Pose,
+                &pose_values(&frame.cam_from_world),
+            )?)
+        } else {
+            None
+        });
+    }
+    for &k in used_observations {
+        let o = &data.observations[k];
+        let (Some(pose), Some(point)) = (blocks[o.frame], points[o.point]) else {
+            continue;
+        };
+        problem.add_residual(
+            PerFrameReprojection {
+                camera,
+                uv_px: o.uv_px,
+            },
+            &[pose, point, intrinsics],
+            residual_options(o.sigma_px),
+        )?;
+    }
+    let kept: Vec<(BlockId, Pose)> = blocks
+        .iter()
+        .zip(&data.frames)
+        .filter_map(|(b, f)| b.map(|b| (b, f.cam_from_world)))
+        .collect();
+    let gauge = fix_pose_gauge(problem, &kept, "frame")?;
+    Ok((PoseBlocks::PerFrame(blocks), gauge))
 }
 
 /// Fixes the first pose of `kept` and the scale coordinate; returns the description.
