@@ -9,7 +9,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::io::observations::{Observations, TargetKind};
+use crate::io::observations::{Observations, TargetKind, View};
 use crate::{Error, Result};
 
 /// A camera to calibrate.
@@ -87,12 +87,6 @@ impl CalibrationData {
         }
         let mut frames = Vec::with_capacity(obs.frames.len());
         for (fi, frame) in obs.frames.iter().enumerate() {
-            let at = |v: usize| {
-                format!(
-                    "frame \"{}\" (frames[{fi}]), view {v} (frames[{fi}].views[{v}])",
-                    frame.id
-                )
-            };
             if frame.views.is_empty() {
                 return Err(Error::Invalid(format!(
                     "frame \"{}\" (frames[{fi}]) has no views",
@@ -102,96 +96,7 @@ impl CalibrationData {
             let mut target_of_frame: Option<usize> = None;
             let mut views = Vec::with_capacity(frame.views.len());
             for (vi, view) in frame.views.iter().enumerate() {
-                let camera = view.camera.index();
-                let camera_name = obs
-                    .cameras
-                    .get(camera)
-                    .map(|c| c.name.as_str())
-                    .ok_or_else(|| {
-                        Error::Invalid(format!("{}: unknown camera index {camera}", at(vi)))
-                    })?;
-                let Some(t) = view.target else {
-                    return Err(Error::Invalid(format!(
-                        "{} (camera \"{camera_name}\") names no target: calibration needs views \
-                         of a known target (a chessboard or control points)",
-                        at(vi)
-                    )));
-                };
-                let target = obs.targets.get(t.index()).ok_or_else(|| {
-                    Error::Invalid(format!("{}: unknown target index {}", at(vi), t.index()))
-                })?;
-                if let TargetKind::Scene(_) = target.kind {
-                    return Err(Error::Invalid(format!(
-                        "{} (camera \"{camera_name}\") shows target \"{}\" of type \"scene\" \
-                         (unknown points): calibration needs a chessboard or control points",
-                        at(vi),
-                        target.name
-                    )));
-                }
-                match target_of_frame {
-                    None => target_of_frame = Some(t.index()),
-                    Some(first) if first != t.index() => {
-                        return Err(Error::Invalid(format!(
-                            "{} shows target \"{}\" but the frame's first view shows \"{}\": a \
-                             frame has one target pose, so all its views must show the same \
-                             target (put other targets in frames of their own)",
-                            at(vi),
-                            target.name,
-                            obs.targets[first].name
-                        )));
-                    }
-                    Some(_) => {}
-                }
-                let sigma_px = view.sigma_px_or_default();
-                if !(sigma_px.is_finite() && sigma_px > 0.0) {
-                    return Err(Error::Invalid(format!(
-                        "{}: sigma_px must be a positive number, got {sigma_px}",
-                        at(vi)
-                    )));
-                }
-                let n = view.points.len();
-                let (mut ids, mut points, mut pixels) = (
-                    Vec::with_capacity(n),
-                    Vec::with_capacity(n),
-                    Vec::with_capacity(n),
-                );
-                for (pi, p) in view.points.iter().enumerate() {
-                    let xyz = target.point(p.id).ok_or_else(|| {
-                        Error::Invalid(format!(
-                            "{}, point {pi} (frames[{fi}].views[{vi}].points[{pi}]): id {} is \
-                             not a point of target \"{}\"{}",
-                            at(vi),
-                            p.id.0,
-                            target.name,
-                            match target.kind {
-                                TargetKind::Chessboard { rows, cols, .. } => format!(
-                                    " (a {rows} × {cols} chessboard has ids 0..{})",
-                                    u64::from(rows) * u64::from(cols) - 1
-                                ),
-                                _ => String::new(),
-                            }
-                        ))
-                    })?;
-                    if !(p.uv_px.iter().all(|c| c.is_finite()) && xyz.iter().all(|c| c.is_finite()))
-                    {
-                        return Err(Error::Invalid(format!(
-                            "{}, point {pi} (id {}): coordinates are not finite",
-                            at(vi),
-                            p.id.0
-                        )));
-                    }
-                    ids.push(p.id.0);
-                    points.push(xyz);
-                    pixels.push(p.uv_px);
-                }
-                views.push(CalibrationView {
-                    camera,
-                    index: vi,
-                    ids,
-                    points,
-                    pixels,
-                    sigma_px,
-                });
+                views.push(resolve_view(obs, fi, vi, view, &mut target_of_frame)?);
             }
             let target = target_of_frame
                 .map(|t| obs.targets[t].name.clone())
@@ -228,6 +133,114 @@ impl CalibrationData {
             f.id, v.index, self.cameras[v.camera].name
         )
     }
+}
+
+/// `frame "…" (frames[fi]), view vi (frames[fi].views[vi])`.
+fn view_location(obs: &Observations, fi: usize, vi: usize) -> String {
+    format!(
+        "frame \"{}\" (frames[{fi}]), view {vi} (frames[{fi}].views[{vi}])",
+        obs.frames[fi].id
+    )
+}
+
+/// View `vi` of frame `fi` resolved to target coordinates; `target_of_frame` is the frame's
+/// target (set by its first view, which every later view must match).
+fn resolve_view(
+    obs: &Observations,
+    fi: usize,
+    vi: usize,
+    view: &View,
+    target_of_frame: &mut Option<usize>,
+) -> Result<CalibrationView> {
+    let at = |v: usize| view_location(obs, fi, v);
+    let camera = view.camera.index();
+    let camera_name = obs
+        .cameras
+        .get(camera)
+        .map(|c| c.name.as_str())
+        .ok_or_else(|| Error::Invalid(format!("{}: unknown camera index {camera}", at(vi))))?;
+    let Some(t) = view.target else {
+        return Err(Error::Invalid(format!(
+            "{} (camera \"{camera_name}\") names no target: calibration needs views \
+             of a known target (a chessboard or control points)",
+            at(vi)
+        )));
+    };
+    let target = obs
+        .targets
+        .get(t.index())
+        .ok_or_else(|| Error::Invalid(format!("{}: unknown target index {}", at(vi), t.index())))?;
+    if let TargetKind::Scene(_) = target.kind {
+        return Err(Error::Invalid(format!(
+            "{} (camera \"{camera_name}\") shows target \"{}\" of type \"scene\" \
+             (unknown points): calibration needs a chessboard or control points",
+            at(vi),
+            target.name
+        )));
+    }
+    match *target_of_frame {
+        None => *target_of_frame = Some(t.index()),
+        Some(first) if first != t.index() => {
+            return Err(Error::Invalid(format!(
+                "{} shows target \"{}\" but the frame's first view shows \"{}\": a \
+                 frame has one target pose, so all its views must show the same \
+                 target (put other targets in frames of their own)",
+                at(vi),
+                target.name,
+                obs.targets[first].name
+            )));
+        }
+        Some(_) => {}
+    }
+    let sigma_px = view.sigma_px_or_default();
+    if !(sigma_px.is_finite() && sigma_px > 0.0) {
+        return Err(Error::Invalid(format!(
+            "{}: sigma_px must be a positive number, got {sigma_px}",
+            at(vi)
+        )));
+    }
+    let n = view.points.len();
+    let (mut ids, mut points, mut pixels) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for (pi, p) in view.points.iter().enumerate() {
+        let xyz = target.point(p.id).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}, point {pi} (frames[{fi}].views[{vi}].points[{pi}]): id {} is \
+                 not a point of target \"{}\"{}",
+                at(vi),
+                p.id.0,
+                target.name,
+                match target.kind {
+                    TargetKind::Chessboard { rows, cols, .. } => format!(
+                        " (a {rows} × {cols} chessboard has ids 0..{})",
+                        u64::from(rows) * u64::from(cols) - 1
+                    ),
+                    _ => String::new(),
+                }
+            ))
+        })?;
+        if !(p.uv_px.iter().all(|c| c.is_finite()) && xyz.iter().all(|c| c.is_finite())) {
+            return Err(Error::Invalid(format!(
+                "{}, point {pi} (id {}): coordinates are not finite",
+                at(vi),
+                p.id.0
+            )));
+        }
+        ids.push(p.id.0);
+        points.push(xyz);
+        pixels.push(p.uv_px);
+    }
+    Ok(CalibrationView {
+        camera,
+        index: vi,
+        ids,
+        points,
+        pixels,
+        sigma_px,
+    })
 }
 
 #[cfg(test)]
