@@ -1,8 +1,9 @@
 //! `bacal`: camera calibration and bundle adjustment from the command line.
 //!
-//! Results go to files or stdout, progress and logs to stderr. Exit codes:
-//! 0 success (or a broken pipe), 1 the solve failed or a requested gate failed,
-//! 2 usage or bad input (clap uses 2 for usage errors too).
+//! Results go to files or stdout, progress and logs to stderr. Exit codes (one rule for every
+//! command, see `exit.rs`): 0 success (or a broken pipe), 1 the job ran on usable input and
+//! failed (a failed solve, no result, a failed gate), 2 bad input or usage (clap uses 2 for
+//! usage errors too).
 
 mod cli;
 mod cmd;

@@ -22,8 +22,10 @@
 //!  "outputs": {"points": "points.json", "ply": null}}
 //! ```
 //! `target` is `null` when no frame has three or more reconstructed points of a known target.
-//! Exit codes: 2 for bad input (a camera the calibration lacks, image sizes that disagree, no
-//! point seen by two cameras), 1 when every candidate point failed. A point seen by one camera
+//! The report is [`ba_core::reconstruct::report`] (the format is specified in
+//! `docs/FORMATS.md`). Exit codes: 2 for bad input (a camera the calibration lacks, image sizes
+//! that disagree, no point seen by two cameras), 1 when every candidate point failed (then
+//! nothing is written). A point seen by one camera
 //! only is skipped and counted, never an error.
 
 use std::path::{Path, PathBuf};
@@ -31,11 +33,13 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ba_core::io::observations::{self, Observations};
 use ba_core::io::{atomic, calibration, points};
+use ba_core::reconstruct::report::{
+    ReportSettings, cloud, near_parallel_count, points_text, ray_angles, report_value, rms_px,
+};
 use ba_core::reconstruct::{
-    self, Point, ReconstructOptions, Reconstruction, Rig, RigCovariance, TargetAccuracy,
+    self, ReconstructOptions, Reconstruction, Rig, RigCovariance, TargetAccuracy,
 };
 use ba_core::triangulation::{LinearMethod, NEAR_PARALLEL_DEG, TriangulationOptions};
-use serde_json::{Map, Value, json};
 
 /// Where the pixel σ comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -216,12 +220,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let accuracy = reconstruct::accuracy(&obs, &rec);
     let units = rig.units.clone().or_else(|| obs.units.clone());
 
-    if let Some(path) = &args.output {
+    // No result (every point failed): nothing is written.
+    let write = !rec.points.is_empty();
+    if let Some(path) = args.output.as_ref().filter(|_| write) {
         let text = points_text(&obs, &rec, units.as_deref())?;
         atomic::write_atomic(path, text.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    if let Some(path) = &args.ply {
+    if let Some(path) = args.ply.as_ref().filter(|_| write) {
         points::write_ply(path, &cloud(&obs, &rec, units.as_deref()))
             .with_context(|| format!("writing {}", path.display()))?;
     }
@@ -235,21 +241,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         sigma_source,
         options,
         covariance_use,
+        write,
     );
     if args.json {
-        let report = report_json(
-            &args,
-            &obs,
-            &rec,
-            &accuracy,
-            units.as_deref(),
-            (
+        let (output, ply) = if write {
+            (path_text(&args.output), path_text(&args.ply))
+        } else {
+            (None, None)
+        };
+        let settings = ReportSettings {
+            sigma: (
                 sigma_source,
                 sigma_px.or((sigma_source == "calibration").then_some(sigma_scale)),
             ),
-            covariance_use,
-            &unlisted,
-        );
+            calibration_covariance: covariance_use.name(),
+            unlisted: &unlisted,
+            outputs: (output.as_deref(), ply.as_deref()),
+        };
+        let report = report_value(&obs, &rec, &accuracy, units.as_deref(), &settings);
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
     if rec.points.is_empty() {
@@ -263,114 +272,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The points as a `bacal.points/1` cloud.
-fn cloud(obs: &Observations, rec: &Reconstruction, units: Option<&str>) -> points::PointCloud {
-    points::PointCloud {
-        units: units.map(str::to_owned),
-        frame: "rig".into(),
-        points: rec
-            .points
-            .iter()
-            .map(|p| point_entry(p, &obs.frames[p.key.frame.index()].id))
-            .collect(),
-    }
-}
-
-fn point_entry(p: &Point, frame: &str) -> points::ReconstructedPoint {
-    let t = &p.triangulation;
-    points::ReconstructedPoint {
-        frame: frame.to_owned(),
-        id: p.key.id.0,
-        xyz: t.point_rig,
-        cov: t.covariance.as_ref().map(points::upper_triangle),
-        rms_px: t.diagnostics.rms_reprojection_px,
-        views: t.diagnostics.n_views as u32,
-        ray_angle_deg: Some(t.diagnostics.max_ray_angle_deg),
-    }
-}
-
-/// The `bacal.points/1` text with bacal's added `target` and `flags`, one point per line.
-fn points_text(
-    obs: &Observations,
-    rec: &Reconstruction,
-    units: Option<&str>,
-) -> anyhow::Result<String> {
-    let value = points::to_value(&cloud(obs, rec, units))?;
-    let Value::Object(mut root) = value else {
-        anyhow::bail!("points document is not an object");
-    };
-    if let Some(Value::Array(list)) = root.get_mut("points") {
-        for (v, p) in list.iter_mut().zip(&rec.points) {
-            let Value::Object(m) = v else { continue };
-            if let Some(t) = p.key.target {
-                m.insert("target".into(), obs.target(t).name.clone().into());
-            }
-            let flags = flags(p);
-            if !flags.is_empty() {
-                m.insert("flags".into(), json!(flags));
-            }
-        }
-    }
-    // One compact line per point, as `ba_core::io::points::to_string` writes.
-    let mut out = String::from("{\n");
-    let n = root.len();
-    for (i, (key, v)) in root.iter().enumerate() {
-        out.push_str(&format!("  {}: ", Value::String(key.clone())));
-        match v {
-            Value::Array(list) if key == "points" && !list.is_empty() => {
-                out.push_str("[\n");
-                for (k, p) in list.iter().enumerate() {
-                    let sep = if k + 1 < list.len() { "," } else { "" };
-                    out.push_str(&format!("    {p}{sep}\n"));
-                }
-                out.push_str("  ]");
-            }
-            _ => out.push_str(&v.to_string()),
-        }
-        out.push_str(if i + 1 < n { ",\n" } else { "\n" });
-    }
-    out.push_str("}\n");
-    Ok(out)
-}
-
-fn flags(p: &Point) -> Vec<&'static str> {
-    let t = &p.triangulation;
-    let mut out = Vec::new();
-    if t.diagnostics.near_parallel {
-        out.push("near_parallel");
-    }
-    if t.refinement.is_some_and(|r| !r.termination.converged()) {
-        out.push("not_converged");
-    }
-    out
-}
-
-/// `(min, median, max)` of the largest ray angles.
-fn ray_angles(rec: &Reconstruction) -> Option<(f64, f64, f64)> {
-    let mut a: Vec<f64> = rec
-        .points
-        .iter()
-        .map(|p| p.triangulation.diagnostics.max_ray_angle_deg)
-        .collect();
-    if a.is_empty() {
-        return None;
-    }
-    a.sort_by(f64::total_cmp);
-    Some((a[0], a[a.len() / 2], a[a.len() - 1]))
-}
-
-/// RMS reprojection error over all views of all points, pixels.
-fn rms_px(rec: &Reconstruction) -> Option<f64> {
-    let (mut sq, mut n) = (0.0, 0usize);
-    for p in &rec.points {
-        let d = &p.triangulation.diagnostics;
-        let r = d.rms_reprojection_px?;
-        sq += r * r * d.n_views as f64;
-        n += d.n_views;
-    }
-    (n > 0).then(|| (sq / n as f64).sqrt())
-}
-
 #[allow(clippy::too_many_arguments)]
 fn print_summary(
     args: &Args,
@@ -381,13 +282,10 @@ fn print_summary(
     sigma_source: &str,
     options: ReconstructOptions,
     covariance_use: CovarianceUse,
+    wrote: bool,
 ) {
     let u = units.unwrap_or("units");
-    let near = rec
-        .points
-        .iter()
-        .filter(|p| p.triangulation.diagnostics.near_parallel)
-        .count();
+    let near = near_parallel_count(rec);
     eprintln!(
         "bacal reconstruct: {} points (rig frame of {}, {u}) from {} frames; {} seen by one camera only (skipped), {} failed, {} near-parallel (< {}°)",
         rec.points.len(),
@@ -448,95 +346,12 @@ fn print_summary(
         );
     }
     for (what, path) in [("points", &args.output), ("PLY", &args.ply)] {
-        if let Some(p) = path {
+        if let Some(p) = path.as_ref().filter(|_| wrote) {
             eprintln!("  wrote {what} {}", p.display());
         }
     }
 }
 
-fn path_value(p: &Option<PathBuf>) -> Value {
-    p.as_deref()
-        .map_or(Value::Null, |p: &Path| p.display().to_string().into())
-}
-
-#[allow(clippy::too_many_arguments)]
-fn report_json(
-    args: &Args,
-    obs: &Observations,
-    rec: &Reconstruction,
-    acc: &TargetAccuracy,
-    units: Option<&str>,
-    sigma: (&str, Option<f64>),
-    covariance_use: CovarianceUse,
-    unlisted: &[String],
-) -> Value {
-    let mut m = Map::new();
-    m.insert("format".into(), "bacal.reconstruct-report/1".into());
-    m.insert("units".into(), units.map_or(Value::Null, Value::from));
-    m.insert("frame".into(), "rig".into());
-    m.insert("points".into(), rec.points.len().into());
-    m.insert("single_view_skipped".into(), rec.single_view.into());
-    m.insert("failed".into(), rec.failures.len().into());
-    let near = rec
-        .points
-        .iter()
-        .filter(|p| p.triangulation.diagnostics.near_parallel)
-        .count();
-    m.insert("near_parallel".into(), near.into());
-    m.insert("rms_px".into(), json!(rms_px(rec)));
-    m.insert(
-        "ray_angle_deg".into(),
-        ray_angles(rec).map_or(
-            Value::Null,
-            |(lo, mid, hi)| json!({"min": lo, "median": mid, "max": hi}),
-        ),
-    );
-    m.insert(
-        "sigma_px".into(),
-        json!({"source": sigma.0, "value": sigma.1}),
-    );
-    m.insert(
-        "calibration_covariance".into(),
-        covariance_use.name().into(),
-    );
-    m.insert("unlisted_parameters".into(), json!(unlisted));
-    let target = acc.fit_rms.map_or(Value::Null, |fit| {
-        let frames: Vec<Value> = acc
-            .fits
-            .iter()
-            .map(|f| {
-                json!({
-                    "frame": obs.frames[f.frame.index()].id,
-                    "target": obs.target(f.target).name,
-                    "points": f.points,
-                    "rms": f.rms,
-                })
-            })
-            .collect();
-        let d = &acc.distances;
-        json!({
-            "fit_rms": fit,
-            "distances": {"pairs": d.pairs, "rms": d.rms, "mean": d.mean, "max_abs": d.max_abs},
-            "frames": frames,
-        })
-    });
-    m.insert("target".into(), target);
-    let failures: Vec<Value> = rec
-        .failures
-        .iter()
-        .map(|f| {
-            json!({
-                "frame": obs.frames[f.key.frame.index()].id,
-                "target": f.key.target.map(|t| obs.target(t).name.clone()),
-                "id": f.key.id.0,
-                "reason": f.reason,
-            })
-        })
-        .collect();
-    m.insert("failures".into(), failures.into());
-    m.insert(
-        "outputs".into(),
-        json!({"points": path_value(&args.output), "ply": path_value(&args.ply)}),
-    );
-    Value::Object(m)
+fn path_text(p: &Option<PathBuf>) -> Option<String> {
+    p.as_deref().map(|p: &Path| p.display().to_string())
 }

@@ -23,6 +23,7 @@
 //! The figures measured on simulated rigs are in the tests of this module
 //! (`reconstruct/tests.rs`) and in the report of the `reconstruct` branch.
 
+pub mod report;
 pub mod rig;
 pub mod target_error;
 pub mod tracks;

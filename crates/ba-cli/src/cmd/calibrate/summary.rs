@@ -1,0 +1,278 @@
+//! What `bacal calibrate` prints: the readable summary (stderr) and the `--json` document
+//! (`bacal.solve-summary/1` with an added `"calibration"` object, stdout).
+
+use std::fmt::Write as _;
+
+use ba_core::calib::Calibrated;
+use ba_core::io::summary::{SolveSummary, Timings};
+use serde_json::{Map, Value, json};
+
+fn fmt_value(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else if x.abs() >= 1e-3 && x.abs() < 1e6 {
+        format!("{x:.6}")
+    } else {
+        format!("{x:.6e}")
+    }
+}
+
+fn fmt_sigma(x: f64) -> String {
+    if x.abs() >= 1e-3 && x.abs() < 1e6 {
+        format!("{x:.4}")
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+/// The readable summary printed on stderr.
+pub fn summary_text(cal: &Calibrated, worst: usize) -> String {
+    let mut s = String::new();
+    let d = &cal.data;
+    let r = &cal.report;
+    let units = d.units.as_deref().unwrap_or("units");
+    let used_frames = cal
+        .frames
+        .iter()
+        .filter(|f| f.rig_from_target.is_some())
+        .count();
+    let _ = writeln!(
+        s,
+        "\ncalibration: {} camera{}, {used_frames} of {} frames, {} points ({} residuals), {} parameters",
+        d.cameras.len(),
+        if d.cameras.len() == 1 { "" } else { "s" },
+        d.frames.len(),
+        r.observations,
+        r.residual_rows,
+        r.parameters
+    );
+    let _ = writeln!(
+        s,
+        "  solve: {} after {} iterations ({} solves, {} iterations in all, {:.3} s); RMS {:.4} → {:.6} px",
+        r.termination.name(),
+        r.iterations,
+        cal.totals.solves,
+        cal.totals.iterations,
+        cal.totals.wall_s,
+        cal.totals.initial_rms_px,
+        cal.rms_px
+    );
+    let _ = writeln!(
+        s,
+        "  σ0 = {:.6} (√(vᵀv/(m−n)), per coordinate, residuals divided by σ_px), redundancy {}",
+        cal.quality.sigma0, cal.quality.redundancy
+    );
+    match (cal.quality.condition_number, cal.quality.rank) {
+        (Some(c), Some(k)) => {
+            let _ = writeln!(
+                s,
+                "  normal matrix (unit-diagonal scaling): condition number {c:.3e} (warning above {:.1e}), rank {k} of {}",
+                cal.options.condition_warning, r.parameters
+            );
+        }
+        _ => {
+            let _ = writeln!(s, "  normal matrix: too large for the condition number");
+        }
+    }
+    for c in &cal.cameras {
+        let _ = writeln!(
+            s,
+            "\ncamera \"{}\" ({}, {}×{}): RMS {} px, {} views, {} points",
+            c.name,
+            c.setup.spec.spec_string(),
+            c.width,
+            c.height,
+            c.rms_px.map_or("—".into(), |x| format!("{x:.6}")),
+            c.views,
+            c.points
+        );
+        let names = c.setup.family.param_names();
+        for ((n, v), sd) in names.iter().zip(c.camera.params()).zip(&c.std) {
+            match sd {
+                Some(sd) => {
+                    let _ = writeln!(s, "  {n:<4} {:>16} ± {}", fmt_value(v), fmt_sigma(*sd));
+                }
+                None => {
+                    let _ = writeln!(s, "  {n:<4} {:>16}   (fixed)", fmt_value(v));
+                }
+            }
+        }
+        if let Some(g) = c.camera.geometry() {
+            let _ = writeln!(s, "  (pixel size {} plane units)", g.pixel_size);
+        }
+        if let (Some((b, sb)), Some((rot, sr))) = (c.baseline, c.rotation_rad) {
+            let t = c.rig_from_camera.translation;
+            let _ = writeln!(
+                s,
+                "  rig_from_camera: baseline {} ± {} {units}, rotation {:.6}° ± {:.6}°, t = ({:.6}, {:.6}, {:.6})",
+                fmt_value(b),
+                fmt_sigma(sb),
+                rot.to_degrees(),
+                sr.to_degrees(),
+                t.x,
+                t.y,
+                t.z
+            );
+        } else {
+            let _ = writeln!(s, "  reference camera (rig frame)");
+        }
+    }
+    if !cal.selection.is_empty() {
+        let _ = writeln!(s, "\nmodel selection (α = {}):", cal.options.significance);
+        for st in &cal.selection {
+            let _ = writeln!(s, "  {} {}", st.parameter, st.reason);
+        }
+    }
+    if !cal.quality.correlations.is_empty() {
+        let _ = writeln!(
+            s,
+            "\ncorrelations |ρ| > {}:",
+            cal.options.correlation_warning
+        );
+        for (a, b, rho) in &cal.quality.correlations {
+            let _ = writeln!(s, "  {a:<28} {b:<28} {rho:+.4}");
+        }
+    }
+    let _ = writeln!(s, "\nRMS per view (px):");
+    for v in cal.view_stats() {
+        let _ = writeln!(
+            s,
+            "  frame {:<8} view {} camera {:<12} {:>4} points  {:.4}",
+            d.frames[v.frame].id, v.view, d.cameras[v.camera].name, v.points, v.rms_px
+        );
+    }
+    if worst > 0 {
+        let _ = writeln!(s, "\nworst observations:");
+        for w in cal.worst(worst) {
+            let _ = writeln!(
+                s,
+                "  frame {:<8} camera {:<12} id {:>5}  residual ({:+.4}, {:+.4}) |r| = {:.4} px",
+                d.frames[w.frame].id,
+                d.cameras[w.camera].name,
+                w.id,
+                w.residual_px.x,
+                w.residual_px.y,
+                w.residual_px.norm()
+            );
+        }
+    }
+    if !cal.warnings.is_empty() {
+        let _ = writeln!(s, "\n{} warning(s), listed above.", cal.warnings.len());
+    }
+    s
+}
+
+/// `bacal.solve-summary/1` of the final solve, with a `"calibration"` object.
+pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
+    let r = &cal.report;
+    let t = &cal.totals;
+    let loss = cal.options.loss;
+    // Initial figures and timings over every stage of the staged solve; the RMS of the final
+    // model; the rest from the final stage's report.
+    let summary = SolveSummary {
+        initial_cost: t.initial_cost,
+        initial_rms_px: t.initial_rms_px,
+        final_rms_px: cal.rms_px,
+        time_s: Timings {
+            total: t.wall_s,
+            ..(&t.time).into()
+        },
+        ..SolveSummary::from_report(r, loss)
+    };
+    let d = &cal.data;
+    let finite = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    let mut cameras = Map::new();
+    for c in &cal.cameras {
+        let names = c.setup.family.param_names();
+        let params = c.camera.params();
+        let mut intr = Map::new();
+        let mut std = Map::new();
+        let mut fixed = Vec::new();
+        for ((n, v), sd) in names.iter().zip(&params).zip(&c.std) {
+            intr.insert((*n).into(), finite(*v));
+            match sd {
+                Some(sd) => {
+                    std.insert((*n).into(), finite(*sd));
+                }
+                None => fixed.push(json!(n)),
+            }
+        }
+        let mut m = Map::new();
+        m.insert("model".into(), json!(c.setup.family.name()));
+        m.insert("model_spec".into(), json!(c.setup.spec.spec_string()));
+        m.insert("intrinsics".into(), Value::Object(intr));
+        m.insert("std".into(), Value::Object(std));
+        m.insert("fixed".into(), Value::Array(fixed));
+        m.insert("rms_px".into(), c.rms_px.map_or(Value::Null, finite));
+        m.insert("views".into(), json!(c.views));
+        m.insert("points".into(), json!(c.points));
+        if let (Some((b, sb)), Some((rot, sr))) = (c.baseline, c.rotation_rad) {
+            m.insert(
+                "baseline".into(),
+                json!({"value": finite(b), "std": finite(sb)}),
+            );
+            m.insert(
+                "rotation_deg".into(),
+                json!({"value": finite(rot.to_degrees()), "std": finite(sr.to_degrees())}),
+            );
+        }
+        cameras.insert(c.name.clone(), Value::Object(m));
+    }
+    let views: Vec<Value> = cal
+        .view_stats()
+        .iter()
+        .map(|v| {
+            json!({"frame": d.frames[v.frame].id, "view": v.view,
+                   "camera": d.cameras[v.camera].name, "points": v.points,
+                   "rms_px": finite(v.rms_px)})
+        })
+        .collect();
+    let worst_list: Vec<Value> = cal
+        .worst(worst)
+        .iter()
+        .map(|w| {
+            json!({"frame": d.frames[w.frame].id,
+                   "view": d.frames[w.frame].views[w.view].index,
+                   "camera": d.cameras[w.camera].name, "id": w.id,
+                   "residual_px": [finite(w.residual_px.x), finite(w.residual_px.y)],
+                   "norm_px": finite(w.residual_px.norm())})
+        })
+        .collect();
+    let correlations: Vec<Value> = cal
+        .quality
+        .correlations
+        .iter()
+        .map(|(a, b, rho)| json!({"a": a, "b": b, "rho": finite(*rho)}))
+        .collect();
+    let excluded: Vec<Value> = cal
+        .excluded
+        .iter()
+        .map(|e| {
+            json!({"frame": d.frames[e.frame].id, "view": e.view,
+                   "camera": d.cameras[e.camera].name, "reason": e.reason})
+        })
+        .collect();
+    let calibration = json!({
+        "rms_px": finite(cal.rms_px),
+        "sigma0": finite(cal.quality.sigma0),
+        "redundancy": cal.quality.redundancy,
+        "residuals": r.residual_rows,
+        "condition_number": cal.quality.condition_number.map_or(Value::Null, finite),
+        "rank": cal.quality.rank,
+        "solves": t.solves,
+        "iterations_total": t.iterations,
+        "cameras": Value::Object(cameras),
+        "model_selection": cal.selection_json().unwrap_or(Value::Null),
+        "correlations": correlations,
+        "views": views,
+        "worst": worst_list,
+        "excluded_views": excluded,
+        "warnings": cal.warnings,
+        "notes": cal.notes,
+    });
+    let mut v = summary.to_value();
+    if let Value::Object(m) = &mut v {
+        m.insert("calibration".into(), calibration);
+    }
+    v
+}
