@@ -60,6 +60,9 @@ pub enum Error {
     /// A configuration cannot be initialised (too few points, coplanar or collinear points, …).
     #[error("degenerate configuration: {0}")]
     Degenerate(crate::init::Degeneracy),
+    /// Detecting a target in images failed (bad images or board spec, or no board anywhere).
+    #[error(transparent)]
+    Detect(#[from] crate::detect::DetectError),
 }
 
 impl Error {

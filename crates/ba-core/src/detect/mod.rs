@@ -7,14 +7,28 @@
 //! ```text
 //! chessboard  rows × cols inner corners, id = r·cols + c  (see chessboard/ for the rule that
 //!             fixes r and c in every view)
-//! aprilgrid   Kalibr's grid of 36h11 tags (see aprilgrid.rs)
+//! aprilgrid   Kalibr's grid of 36h11 tags (see aprilgrid.rs; ids in board.rs)
 //! ```
+//!
+//! Around the detectors: [`board`] parses a board spec (`chessboard:9x6:25mm`,
+//! `aprilgrid:6x6:88mm:0.3`) into a target, [`load`] reads PNG and JPEG files, [`set`] detects
+//! a whole set of images of one or several cameras into a `bacal.observations/1` document, and
+//! [`draw`] writes debug images.
 
 pub mod aprilgrid;
+pub mod board;
 pub mod chessboard;
+pub mod draw;
+pub mod error;
+pub mod load;
+pub mod set;
 
 pub use aprilgrid::{AprilGrid, find_aprilgrid};
+pub use board::{Board, BoardKind, BoardSpecError};
 pub use chessboard::{ChessboardOptions, find_chessboard};
+pub use error::DetectError;
+pub use load::read_gray;
+pub use set::{CameraImages, DetectOptions, DetectedSet, Outcome, Progress, detect_set};
 
 /// A grey image as the detectors read it: `f32` grey levels on a 0–255 scale (16-bit images
 /// are scaled by 255/65535, colour is converted to luma), pixel `(u, v)` at column `u`, row `v`.

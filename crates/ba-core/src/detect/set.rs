@@ -1,0 +1,685 @@
+//! Detecting a board in a whole set of images, of one camera or of several, into a
+//! `bacal.observations/1` document.
+//!
+//! # Inputs
+//! [`collect_images`] turns one input into files: a file is itself; a folder gives its files
+//! ending `.png`, `.jpg` or `.jpeg` (any case; not its subfolders); anything else with `*`, `?`
+//! or `[` is a glob pattern (its matching files, taken as given). An input naming no image is
+//! an error.
+//!
+//! # Frames
+//! The frame of an image is the **last run of digits in its file stem**, compared as a number:
+//! `left07.jpg`, `right07.png` and `cam1/7.jpg` are all frame 7, and the frame id written is the
+//! digits as the first camera (in the order given) spells them (`"07"`). A stem without digits
+//! is its own frame, matched by the whole stem. Two images of one camera in one frame are an
+//! error. With several cameras, an image whose frame has no image from some other camera is
+//! *unmatched*: it is kept (a frame with fewer views still constrains that camera's intrinsics)
+//! and reported in [`DetectedSet::unmatched`].
+//!
+//! # Outcomes
+//! Every image is read and searched in parallel (rayon), and [`ImageResult::outcome`] tells
+//! what happened. Bad input fails the whole job before any result: an image that cannot be read
+//! (named), images of one camera of different sizes, a board that fits no image
+//! ([`super::Board::check_fits`]). A board found in no image at all is
+//! [`DetectError::NoBoard`], with the reason for every image. Otherwise each image where the
+//! board was found becomes one view (its `image` field the path relative to
+//! [`DetectOptions::relative_to`]), and images without a board are listed with the reason.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Component, Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+use super::board::Board;
+use super::error::DetectError;
+use super::load::{image_size, read_gray};
+use super::{DetectedPoint, NotFound};
+use crate::io::json::to_pretty_string;
+use crate::io::observations::{
+    self, CameraIdx, CameraSpec, Frame, ImagePoint, Observations, PointId, TargetIdx, View,
+};
+
+/// The name of the target in the documents written.
+pub const TARGET_NAME: &str = "board";
+
+/// The images of one camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraImages {
+    /// The camera's name in the observations.
+    pub name: String,
+    /// Its image files, in any order.
+    pub images: Vec<PathBuf>,
+}
+
+/// Settings of [`detect_set`].
+#[derive(Debug, Clone, Default, PartialEq)]
+#[non_exhaustive]
+pub struct DetectOptions {
+    /// Folder the views' `image` paths are written relative to (normally the folder of the
+    /// observations file); `None` keeps the paths as given.
+    pub relative_to: Option<PathBuf>,
+}
+
+/// What happened to one image.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The board was found: its points, sorted by id.
+    Found(Vec<DetectedPoint>),
+    /// No board was found, and why.
+    NotFound(NotFound),
+}
+
+/// One image of the set and its outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageResult {
+    /// Index of its camera in the inputs.
+    pub camera: usize,
+    /// The file.
+    pub path: PathBuf,
+    /// Its frame id (see the [module docs](self)).
+    pub frame: String,
+    /// What the detector found.
+    pub outcome: Outcome,
+}
+
+/// An image in which nothing was found, and why (for reports).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageFailure {
+    /// The file.
+    pub path: PathBuf,
+    /// Why nothing was found.
+    pub reason: String,
+}
+
+/// An image whose frame has no image from some other camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unmatched {
+    /// The image's camera.
+    pub camera: String,
+    /// The file.
+    pub path: PathBuf,
+    /// Its frame id.
+    pub frame: String,
+    /// The cameras with no image in that frame.
+    pub missing: Vec<String>,
+}
+
+/// Progress of [`detect_set`]: called once per image, from the worker threads, as each
+/// finishes (`done` counts finished images, in no particular order).
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    /// Images finished so far, this one included.
+    pub done: usize,
+    /// Images in all.
+    pub total: usize,
+    /// The image just finished.
+    pub path: &'a Path,
+    /// Whether the board was found in it.
+    pub found: bool,
+}
+
+/// The result of [`detect_set`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectedSet {
+    /// The board looked for.
+    pub board: Board,
+    /// The observations: one view per image where the board was found.
+    pub observations: Observations,
+    /// Every image, camera by camera in input order and by frame within a camera.
+    pub images: Vec<ImageResult>,
+    /// With several cameras, the images whose frame some camera has no image of.
+    pub unmatched: Vec<Unmatched>,
+    /// Per frame and view of [`DetectedSet::observations`], each point's `sigma_px`.
+    corner_sigma_px: Vec<Vec<Vec<f64>>>,
+}
+
+impl DetectedSet {
+    /// Images in which the board was found.
+    pub fn found(&self) -> usize {
+        self.images
+            .iter()
+            .filter(|r| matches!(r.outcome, Outcome::Found(_)))
+            .count()
+    }
+
+    /// Images in which no board was found, with the reason.
+    pub fn not_found(&self) -> Vec<ImageFailure> {
+        self.images
+            .iter()
+            .filter_map(|r| match &r.outcome {
+                Outcome::NotFound(why) => Some(ImageFailure {
+                    path: r.path.clone(),
+                    reason: why.to_string(),
+                }),
+                Outcome::Found(_) => None,
+            })
+            .collect()
+    }
+
+    /// The `bacal.observations/1` document, with the fields this module adds (documented in
+    /// `docs/FORMATS.md`): the target's descriptive fields ([`Board::descriptive_fields`]) and
+    /// each view's `corner_sigma_px`, the detector's standard deviation of each point, in the
+    /// order of `points`.
+    pub fn to_value(&self) -> crate::Result<Value> {
+        let mut doc = observations::to_value(&self.observations)?;
+        if let Some(t) = doc
+            .pointer_mut(&format!("/targets/{TARGET_NAME}"))
+            .and_then(Value::as_object_mut)
+        {
+            t.extend(self.board.descriptive_fields());
+        }
+        if let Some(frames) = doc.get_mut("frames").and_then(Value::as_array_mut) {
+            for (frame, sigmas) in frames.iter_mut().zip(&self.corner_sigma_px) {
+                let views = frame.get_mut("views").and_then(Value::as_array_mut);
+                for (view, s) in views.into_iter().flatten().zip(sigmas) {
+                    if let Some(v) = view.as_object_mut() {
+                        let rounded: Vec<Value> =
+                            s.iter().map(|x| json!((x * 1e6).round() / 1e6)).collect();
+                        v.insert("corner_sigma_px".into(), Value::Array(rounded));
+                    }
+                }
+            }
+        }
+        Ok(doc)
+    }
+
+    /// [`DetectedSet::to_value`] as pretty-printed JSON text.
+    pub fn to_json_string(&self) -> crate::Result<String> {
+        Ok(to_pretty_string(&self.to_value()?))
+    }
+}
+
+/// The files of one input: a file, a folder or a glob pattern (see the [module docs](self)).
+pub fn collect_images(input: &str) -> Result<Vec<PathBuf>, DetectError> {
+    let path = Path::new(input);
+    if path.is_dir() {
+        let entries = std::fs::read_dir(path).map_err(|e| DetectError::Image {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
+        let mut files: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_file() && has_image_extension(p))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(DetectError::Input(format!(
+                "{input}: no images in this folder (files ending .png, .jpg or .jpeg)"
+            )));
+        }
+        return Ok(files);
+    }
+    if path.exists() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    if input.contains(['*', '?', '[']) {
+        let paths = glob::glob(input)
+            .map_err(|e| DetectError::Input(format!("{input}: not a valid glob pattern: {e}")))?;
+        let mut files: Vec<PathBuf> = paths
+            .filter_map(Result::ok)
+            .filter(|p| p.is_file())
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(DetectError::Input(format!("{input}: matches no file")));
+        }
+        return Ok(files);
+    }
+    Err(DetectError::Image {
+        path: path.to_path_buf(),
+        msg: "no such file or folder".into(),
+    })
+}
+
+fn has_image_extension(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| ["png", "jpg", "jpeg"].contains(&e.to_ascii_lowercase().as_str()))
+}
+
+/// The frame of an image: the key it is matched by and the id as its name spells it.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FrameKey {
+    /// The last run of digits of the stem, leading zeros removed (compared by length, then
+    /// text: numeric order).
+    Number(usize, String),
+    /// A stem without digits.
+    Stem(String),
+}
+
+/// The frame key of `path` and the frame id its name spells (see the [module docs](self)).
+pub fn frame_key(path: &Path) -> (FrameKey, String) {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let bytes = stem.as_bytes();
+    let Some(end) = bytes.iter().rposition(u8::is_ascii_digit) else {
+        return (FrameKey::Stem(stem.clone()), stem);
+    };
+    let start = bytes[..end]
+        .iter()
+        .rposition(|b| !b.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    let digits = &stem[start..=end];
+    let trimmed = digits.trim_start_matches('0');
+    let trimmed = if trimmed.is_empty() { "0" } else { trimmed };
+    (
+        FrameKey::Number(trimmed.len(), trimmed.to_string()),
+        digits.to_string(),
+    )
+}
+
+struct Job {
+    camera: usize,
+    path: PathBuf,
+    key: FrameKey,
+    frame: String,
+}
+
+/// Detects `board` in every image of `cameras` (see the [module docs](self)); `progress` is
+/// called after each image.
+pub fn detect_set(
+    cameras: &[CameraImages],
+    board: &Board,
+    options: &DetectOptions,
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<DetectedSet, DetectError> {
+    let jobs = plan(cameras)?;
+    let sizes = camera_sizes(cameras, &jobs)?;
+    for (cam, &(w, h)) in cameras.iter().zip(&sizes) {
+        board
+            .check_fits(w, h)
+            .map_err(|msg| DetectError::BoardTooLarge {
+                camera: cam.name.clone(),
+                width: w,
+                height: h,
+                msg,
+            })?;
+    }
+
+    let done = AtomicUsize::new(0);
+    let total = jobs.len();
+    let outcomes: Vec<Result<Outcome, DetectError>> = jobs
+        .par_iter()
+        .map(|job| {
+            let outcome = read_gray(&job.path).map(|image| {
+                match board
+                    .detect(&image)
+                    .and_then(|pts| check_points(pts, board))
+                {
+                    Ok(points) => Outcome::Found(points),
+                    Err(why) => Outcome::NotFound(why),
+                }
+            });
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(Progress {
+                done: n,
+                total,
+                path: &job.path,
+                found: matches!(outcome, Ok(Outcome::Found(_))),
+            });
+            outcome
+        })
+        .collect();
+
+    let errors = outcomes.iter().filter(|o| o.is_err()).count();
+    let mut images = Vec::with_capacity(total);
+    for (job, outcome) in jobs.iter().zip(outcomes) {
+        match outcome {
+            Ok(outcome) => images.push(ImageResult {
+                camera: job.camera,
+                path: job.path.clone(),
+                frame: job.frame.clone(),
+                outcome,
+            }),
+            Err(DetectError::Image { path, mut msg }) if errors > 1 => {
+                msg.push_str(&format!(
+                    " (and {} more unreadable image{})",
+                    errors - 1,
+                    if errors == 2 { "" } else { "s" }
+                ));
+                return Err(DetectError::Image { path, msg });
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    if !images
+        .iter()
+        .any(|r| matches!(r.outcome, Outcome::Found(_)))
+    {
+        return Err(DetectError::NoBoard {
+            target: board.describe(),
+            failures: images
+                .iter()
+                .map(|r| ImageFailure {
+                    path: r.path.clone(),
+                    reason: match &r.outcome {
+                        Outcome::NotFound(why) => why.to_string(),
+                        Outcome::Found(_) => String::new(),
+                    },
+                })
+                .collect(),
+        });
+    }
+    let (observations, corner_sigma_px) = assemble(cameras, board, &jobs, &images, &sizes, options);
+    let unmatched = unmatched(cameras, &jobs);
+    Ok(DetectedSet {
+        board: board.clone(),
+        observations,
+        images,
+        unmatched,
+        corner_sigma_px,
+    })
+}
+
+/// Every image as a job with its frame, sorted by camera then frame; checks the inputs.
+fn plan(cameras: &[CameraImages]) -> Result<Vec<Job>, DetectError> {
+    if cameras.is_empty() {
+        return Err(DetectError::Input("no cameras and no images given".into()));
+    }
+    let mut names = HashSet::new();
+    let mut jobs = Vec::new();
+    for (ci, cam) in cameras.iter().enumerate() {
+        if cam.name.is_empty() {
+            return Err(DetectError::Input("a camera name is empty".into()));
+        }
+        if !names.insert(cam.name.as_str()) {
+            return Err(DetectError::Input(format!(
+                "camera \"{}\" is given twice",
+                cam.name
+            )));
+        }
+        if cam.images.is_empty() {
+            return Err(DetectError::Input(format!(
+                "camera \"{}\": no images",
+                cam.name
+            )));
+        }
+        let mut seen: BTreeMap<FrameKey, &Path> = BTreeMap::new();
+        let mut unique: Vec<&PathBuf> = cam.images.iter().collect();
+        unique.sort();
+        unique.dedup();
+        let mut cam_jobs = Vec::with_capacity(unique.len());
+        for path in unique {
+            let (key, frame) = frame_key(path);
+            if let Some(other) = seen.insert(key.clone(), path) {
+                return Err(DetectError::Input(format!(
+                    "camera \"{}\": {} and {} are both frame {frame} (the frame is the last \
+                     number in the file name)",
+                    cam.name,
+                    other.display(),
+                    path.display()
+                )));
+            }
+            cam_jobs.push(Job {
+                camera: ci,
+                path: path.clone(),
+                key,
+                frame,
+            });
+        }
+        cam_jobs.sort_by(|a, b| a.key.cmp(&b.key));
+        jobs.extend(cam_jobs);
+    }
+    Ok(jobs)
+}
+
+/// The image size of each camera, from the headers; all images of a camera must agree.
+fn camera_sizes(cameras: &[CameraImages], jobs: &[Job]) -> Result<Vec<(u32, u32)>, DetectError> {
+    let sizes: Vec<(u32, u32)> = jobs
+        .par_iter()
+        .map(|j| image_size(&j.path))
+        .collect::<Result<_, _>>()?;
+    let mut per_camera: Vec<Option<(u32, u32, &Path)>> = vec![None; cameras.len()];
+    for (job, &(w, h)) in jobs.iter().zip(&sizes) {
+        match per_camera[job.camera] {
+            None => per_camera[job.camera] = Some((w, h, &job.path)),
+            Some((w0, h0, first)) if (w0, h0) != (w, h) => {
+                return Err(DetectError::Input(format!(
+                    "camera \"{}\": {} is {w}×{h} but {} is {w0}×{h0}; all images of one camera \
+                     must have one size",
+                    cameras[job.camera].name,
+                    job.path.display(),
+                    first.display()
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(per_camera
+        .into_iter()
+        .map(|s| s.map_or((0, 0), |(w, h, _)| (w, h)))
+        .collect())
+}
+
+/// Guards the observations against a detector's slip: ids within the board and distinct,
+/// finite positions; sorted by id.
+fn check_points(
+    mut points: Vec<DetectedPoint>,
+    board: &Board,
+) -> Result<Vec<DetectedPoint>, NotFound> {
+    let reject = |reason: String| NotFound::Rejected {
+        target: board.describe(),
+        reason,
+    };
+    if points.is_empty() {
+        return Err(reject("the detector returned no points".into()));
+    }
+    points.sort_by_key(|p| p.id);
+    for (i, p) in points.iter().enumerate() {
+        if p.id >= board.len() {
+            return Err(reject(format!(
+                "point id {} outside the board's {} points",
+                p.id,
+                board.len()
+            )));
+        }
+        if i > 0 && points[i - 1].id == p.id {
+            return Err(reject(format!("point id {} found twice", p.id)));
+        }
+        if !(p.uv[0].is_finite() && p.uv[1].is_finite()) {
+            return Err(reject(format!("point id {} has no finite position", p.id)));
+        }
+    }
+    Ok(points)
+}
+
+type Assembled = (Observations, Vec<Vec<Vec<f64>>>);
+
+/// A frame's id and the images (by camera) in which the board was found.
+type FrameViews<'a> = (String, Vec<(usize, &'a ImageResult)>);
+
+fn assemble(
+    cameras: &[CameraImages],
+    board: &Board,
+    jobs: &[Job],
+    images: &[ImageResult],
+    sizes: &[(u32, u32)],
+    options: &DetectOptions,
+) -> Assembled {
+    // Frame key → (frame id of the first camera that has it, views by camera).
+    let mut frames: BTreeMap<&FrameKey, FrameViews<'_>> = BTreeMap::new();
+    for (job, result) in jobs.iter().zip(images) {
+        let entry = frames
+            .entry(&job.key)
+            .or_insert_with(|| (job.frame.clone(), Vec::new()));
+        if matches!(result.outcome, Outcome::Found(_)) {
+            entry.1.push((job.camera, result));
+        }
+    }
+    let base = options.relative_to.as_deref();
+    let mut out_frames = Vec::new();
+    let mut sigmas = Vec::new();
+    for (_, (id, mut views)) in frames {
+        if views.is_empty() {
+            continue;
+        }
+        views.sort_by_key(|(c, _)| *c);
+        let mut frame_sigmas = Vec::with_capacity(views.len());
+        let views = views
+            .into_iter()
+            .filter_map(|(camera, r)| {
+                let Outcome::Found(points) = &r.outcome else {
+                    return None;
+                };
+                frame_sigmas.push(points.iter().map(|p| p.sigma_px).collect());
+                Some(View {
+                    camera: CameraIdx(camera as u32),
+                    target: Some(TargetIdx(0)),
+                    image: Some(image_field(&r.path, base)),
+                    sigma_px: None,
+                    points: points
+                        .iter()
+                        .map(|p| ImagePoint {
+                            id: PointId(p.id as u32),
+                            uv_px: nalgebra::Vector2::new(p.uv[0], p.uv[1]),
+                        })
+                        .collect(),
+                })
+            })
+            .collect();
+        out_frames.push(Frame {
+            id,
+            time_s: None,
+            views,
+        });
+        sigmas.push(frame_sigmas);
+    }
+    let observations = Observations {
+        units: board.units.clone(),
+        targets: vec![board.target(TARGET_NAME)],
+        cameras: cameras
+            .iter()
+            .zip(sizes)
+            .map(|(c, &(width, height))| CameraSpec {
+                name: c.name.clone(),
+                width,
+                height,
+                model: None,
+            })
+            .collect(),
+        frames: out_frames,
+        reference_camera: None,
+    };
+    (observations, sigmas)
+}
+
+fn unmatched(cameras: &[CameraImages], jobs: &[Job]) -> Vec<Unmatched> {
+    if cameras.len() < 2 {
+        return Vec::new();
+    }
+    let mut by_key: BTreeMap<&FrameKey, Vec<usize>> = BTreeMap::new();
+    for j in jobs {
+        by_key.entry(&j.key).or_default().push(j.camera);
+    }
+    jobs.iter()
+        .filter_map(|j| {
+            let have = &by_key[&j.key];
+            let missing: Vec<String> = (0..cameras.len())
+                .filter(|c| !have.contains(c))
+                .map(|c| cameras[c].name.clone())
+                .collect();
+            (!missing.is_empty()).then(|| Unmatched {
+                camera: cameras[j.camera].name.clone(),
+                path: j.path.clone(),
+                frame: j.frame.clone(),
+                missing,
+            })
+        })
+        .collect()
+}
+
+/// The `image` field of a view: `path` relative to `base` when both resolve, else as given.
+fn image_field(path: &Path, base: Option<&Path>) -> String {
+    let rel = base.and_then(|b| relative_path(b, path));
+    rel.as_deref()
+        .unwrap_or(path)
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+/// `target` relative to the folder `base` (both made absolute and canonical first).
+pub fn relative_path(base: &Path, target: &Path) -> Option<PathBuf> {
+    let base = std::fs::canonicalize(if base.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        base
+    })
+    .ok()?;
+    let target = std::fs::canonicalize(target).ok()?;
+    let b: Vec<Component> = base.components().collect();
+    let t: Vec<Component> = target.components().collect();
+    let common = b.iter().zip(&t).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return Some(target);
+    }
+    let mut rel = PathBuf::new();
+    for _ in common..b.len() {
+        rel.push("..");
+    }
+    for c in &t[common..] {
+        rel.push(c);
+    }
+    Some(rel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_is_the_last_number_of_the_stem() {
+        let key = |s: &str| frame_key(Path::new(s));
+        assert_eq!(key("left07.jpg").1, "07");
+        assert_eq!(key("left07.jpg").0, key("right7.png").0);
+        assert_eq!(key("cam1/frame_0012.png").1, "0012");
+        assert_eq!(key("img2_shot13.jpg").1, "13");
+        assert_ne!(key("left07.jpg").0, key("left17.jpg").0);
+        assert_eq!(key("board.png").0, FrameKey::Stem("board".into()));
+        assert_eq!(key("000.png").0, key("0.jpg").0);
+        // Numeric order, also beyond any integer type.
+        let mut keys = [
+            key("a10"),
+            key("a9"),
+            key("a100000000000000000000000"),
+            key("a011"),
+        ];
+        keys.sort();
+        let ids: Vec<_> = keys.iter().map(|k| k.1.as_str()).collect();
+        assert_eq!(ids, ["9", "10", "011", "100000000000000000000000"]);
+    }
+
+    #[test]
+    fn relative_paths() {
+        let dir = tempfile::tempdir().unwrap();
+        let sub = dir.path().join("imgs");
+        std::fs::create_dir(&sub).unwrap();
+        let img = sub.join("a.png");
+        std::fs::write(&img, b"x").unwrap();
+        let out = dir.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        assert_eq!(
+            relative_path(&out, &img).unwrap(),
+            PathBuf::from("../imgs/a.png")
+        );
+        assert_eq!(
+            relative_path(dir.path(), &img).unwrap(),
+            PathBuf::from("imgs/a.png")
+        );
+    }
+
+    #[test]
+    fn plan_rejects_two_images_of_one_frame() {
+        let cams = [CameraImages {
+            name: "left".into(),
+            images: vec!["left07.jpg".into(), "left7.jpg".into()],
+        }];
+        let Err(e) = plan(&cams) else {
+            panic!("accepted")
+        };
+        assert!(e.to_string().contains("are both frame"), "{e}");
+    }
+}
