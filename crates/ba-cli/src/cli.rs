@@ -20,6 +20,8 @@ pub enum Command {
     Simulate(cmd::simulate::Args),
     /// Bundle-adjust a problem (BAL files; observations with trajectories).
     Adjust(cmd::adjust::Args),
+    /// Find a chessboard or AprilGrid in images and write the corners (observations).
+    Detect(cmd::detect::Args),
     /// Calibrate cameras (intrinsics, rig extrinsics) from observations of known targets.
     Calibrate(cmd::calibrate::Args),
     /// Triangulate every point seen by two or more calibrated cameras, with covariances.

@@ -3,7 +3,9 @@
 //!
 //! Input: a `bacal.observations/1` file, or seed 001's plain-text pair: a control-point file
 //! (`--control`, lines `id X Y Z`) and one image-point file per photo (`--image-points`,
-//! lines `id x y`, repeated) with `--width` and `--height`.
+//! lines `id x y`, repeated) with `--width` and `--height`; or images with `--images … --board
+//! SPEC` (the flags of `bacal detect`, see `cmd/detect.rs`), detected first, the corners kept
+//! with `--save-observations FILE`.
 //!
 //! Outputs: `--output` (`bacal.calibration/1`), `--opencv-yaml` (OpenCV FileStorage YAML),
 //! both written atomically and only after a successful calibration; a readable summary on
@@ -12,7 +14,7 @@
 //! solve fails (rank deficient, diverged).
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ba_core::Error;
@@ -27,6 +29,7 @@ use ba_core::io::summary::{SolveSummary, Timings};
 use ba_core::solver::Loss;
 use serde_json::{Map, Value, json};
 
+use super::detect;
 use crate::exit::SolveFailed;
 
 /// Flags of `bacal calibrate`.
@@ -111,6 +114,9 @@ pub struct Args {
     /// Text input: length units of the control points.
     #[arg(long, requires = "control")]
     pub units: Option<String>,
+    /// Image input: `--images`, `--board`, `--camera`, `--debug-images`, `--save-observations`.
+    #[command(flatten)]
+    pub from_images: detect::CalibrateImages,
 }
 
 /// A library error as the CLI reports it: a failed solve exits 1, anything else 2.
@@ -145,14 +151,20 @@ fn options(args: &Args) -> anyhow::Result<CalibrateOptions> {
     Ok(options)
 }
 
-fn input(args: &Args) -> anyhow::Result<CalibrationData> {
+fn input(
+    args: &Args,
+    detected: Option<&observations::Observations>,
+) -> anyhow::Result<CalibrationData> {
+    if let Some(obs) = detected {
+        return Ok(CalibrationData::from_observations(obs)?);
+    }
     let obs = match (&args.observations, &args.control) {
         (Some(_), Some(_)) => anyhow::bail!(
             "give either an observations file or --control with --image-points, not both"
         ),
         (None, None) => anyhow::bail!(
-            "give an observations file (bacal.observations/1), or --control FILE with \
-             --image-points FILE … --width W --height H"
+            "give an observations file (bacal.observations/1), images (--images IMAGE… \
+             --board SPEC), or --control FILE with --image-points FILE … --width W --height H"
         ),
         (Some(path), None) => observations::read_file(path)?,
         (None, Some(control)) => {
@@ -183,7 +195,19 @@ fn input(args: &Args) -> anyhow::Result<CalibrationData> {
 /// Runs `bacal calibrate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let options = options(&args)?;
-    let data = input(&args)?;
+    let outputs: Vec<&Path> = args
+        .output
+        .iter()
+        .chain(&args.opencv_yaml)
+        .map(PathBuf::as_path)
+        .collect();
+    let detected = detect::detect_for_calibrate(
+        &args.from_images,
+        args.observations.is_some() || args.control.is_some(),
+        &outputs,
+        args.quiet,
+    )?;
+    let data = input(&args, detected.as_ref().map(|d| d.detection.observations()))?;
     let quiet = args.quiet;
     let mut log = |level: LogLevel, msg: &str| match level {
         LogLevel::Warning => eprintln!("bacal: warning: {msg}"),
@@ -208,6 +232,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
     };
     let summary = args.json.then(|| summary_json(&cal, args.worst));
+    if let Some(d) = &detected {
+        d.write(quiet)?;
+    }
     if let Some(path) = &args.output {
         write_atomic(path, to_pretty_string(&document).as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;

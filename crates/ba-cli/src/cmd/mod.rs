@@ -2,6 +2,7 @@
 
 pub mod adjust;
 pub mod calibrate;
+pub mod detect;
 pub mod reconstruct;
 pub mod simulate;
 pub mod trajectory;
@@ -15,6 +16,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(args) => simulate::run(args),
         Command::Adjust(args) => adjust::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Detect(args) => detect::run(args),
         Command::Reconstruct(args) => reconstruct::run(args),
         Command::Undistort(args) => undistort::run(args),
     }

@@ -302,7 +302,7 @@ fn quote(s: &str) -> String {
 
 /// `COLSxROWS` (also `×` or `X`), both positive.
 fn parse_size(s: &str) -> Result<(usize, usize), String> {
-    let bad = || format!("expected COLSxROWS, e.g. 9x6, with positive whole numbers; {FORMS}");
+    let bad = || "expected COLSxROWS with positive whole numbers, e.g. 9x6".to_string();
     let (a, b) = s.split_once(['x', 'X', '×']).ok_or_else(bad)?;
     let num = |t: &str| {
         t.trim()

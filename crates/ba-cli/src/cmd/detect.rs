@@ -1,0 +1,525 @@
+//! `bacal detect IMAGES… --board SPEC --output OBS.json`: find a chessboard or an AprilGrid in
+//! every image and write the corners as `bacal.observations/1` (see `ba_core::detect`).
+//!
+//! ```text
+//! bacal detect left*.jpg --board chessboard:9x6:25mm --output obs.json [--camera NAME]
+//! bacal detect --camera left=imgs/left --camera right='imgs/right*.jpg' \
+//!              --board aprilgrid:6x6:88mm:0.3 --output obs.json
+//! ```
+//!
+//! Images are files, folders (their `.png`, `.jpg`, `.jpeg` files) or glob patterns. One camera
+//! (named by `--camera NAME`, default `cam0`) takes the images given as arguments or with
+//! `--images`; several cameras are each given as `--camera NAME=IMAGES` (repeatable, each a
+//! file, folder or glob). Frames are matched across cameras by the last number in the file
+//! stem (`left07.jpg` ↔ `right07.jpg`); unmatched images are kept and reported. Images with no
+//! board are listed with the reason and skipped.
+//!
+//! Exit codes: 2 for bad input (an unreadable, truncated or non-image file, an empty folder, a
+//! glob matching nothing, a board spec that does not parse, a board that fits no image, images
+//! of one camera of different sizes), 1 when the board is found in no image (with the reason
+//! for each); nothing is written then. `--debug-images DIR` writes `DIR/CAMERA/STEM.png`, each
+//! image with the corners and ids drawn (red frame: no board), before the observations.
+//! `--json` prints a `bacal.detect-summary/1` document on stdout (see `docs/FORMATS.md`). A
+//! progress bar shows on stderr when it is a terminal (not with `-q`).
+
+use std::collections::HashSet;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use ba_core::detect::draw::{debug_image_path, write_debug_images};
+use ba_core::detect::set::{CameraImages, DetectOptions, DetectedSet, Progress, collect_images};
+use ba_core::detect::{Board, DetectError, detect_set};
+use ba_core::io::atomic::write_atomic;
+use ba_core::io::json::to_pretty_string;
+use ba_core::io::observations::Observations;
+use serde_json::{Value, json};
+
+use crate::exit::SolveFailed;
+
+/// The camera name of images given without `--camera`.
+pub const DEFAULT_CAMERA: &str = "cam0";
+
+/// The image inputs of `detect` and `calibrate --images`.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ImageArgs {
+    /// Images of one camera: files, folders (their .png/.jpg/.jpeg files) or glob patterns.
+    #[arg(long = "images", value_name = "IMAGE", num_args = 1..)]
+    pub images: Vec<String>,
+    /// The board: chessboard:COLSxROWS:SQUARE[UNIT] (COLS×ROWS inner corners, e.g.
+    /// chessboard:9x6:25mm) or aprilgrid:COLSxROWS:TAG[UNIT]:SPACING (Kalibr's tagCols,
+    /// tagRows, tagSize, tagSpacing, e.g. aprilgrid:6x6:88mm:0.3). UNIT: mm, cm, m, um, in, ft.
+    #[arg(long, value_name = "SPEC")]
+    pub board: Option<String>,
+    /// `NAME`: the camera name of the images (default cam0); `NAME=IMAGES`: a camera and its
+    /// images (a file, folder or glob), repeated for several cameras.
+    #[arg(long, value_name = "NAME[=IMAGES]")]
+    pub camera: Vec<String>,
+    /// Write each image with its detected corners and ids drawn to DIR/CAMERA/STEM.png.
+    #[arg(long, value_name = "DIR")]
+    pub debug_images: Option<PathBuf>,
+}
+
+impl ImageArgs {
+    /// Whether any image flag was given.
+    pub fn any(&self) -> bool {
+        !self.images.is_empty()
+            || self.board.is_some()
+            || !self.camera.is_empty()
+            || self.debug_images.is_some()
+    }
+}
+
+/// Flags of `bacal detect`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Images of one camera: files, folders or glob patterns (or use --camera NAME=IMAGES).
+    #[arg(value_name = "IMAGES")]
+    pub inputs: Vec<String>,
+    /// Image inputs, board and debug images.
+    #[command(flatten)]
+    pub input: ImageArgs,
+    /// Write the observations (`bacal.observations/1`) here, atomically.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Print a summary (`bacal.detect-summary/1`) on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Only warnings on stderr (no progress, no summary).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The cameras and their image files from the flags.
+fn cameras(positional: &[String], a: &ImageArgs) -> anyhow::Result<Vec<CameraImages>> {
+    let images: Vec<&String> = positional.iter().chain(&a.images).collect();
+    let (named, plain): (Vec<&String>, Vec<&String>) =
+        a.camera.iter().partition(|c| c.contains('='));
+    if named.is_empty() {
+        if plain.len() > 1 {
+            anyhow::bail!(
+                "--camera: give one NAME for the images, or NAME=IMAGES for each of several \
+                 cameras (e.g. --camera left=imgs/left --camera right=imgs/right)"
+            );
+        }
+        if images.is_empty() {
+            anyhow::bail!(
+                "no images: give image files, folders or glob patterns, or --camera \
+                 NAME=IMAGES for each camera"
+            );
+        }
+        let name = plain.first().map_or(DEFAULT_CAMERA, |s| s.as_str());
+        if name.is_empty() {
+            anyhow::bail!("--camera: empty camera name");
+        }
+        let mut files = Vec::new();
+        for input in images {
+            files.extend(collect_images(input)?);
+        }
+        return Ok(vec![CameraImages {
+            name: name.to_string(),
+            images: files,
+        }]);
+    }
+    if !plain.is_empty() {
+        anyhow::bail!(
+            "--camera: either one NAME for the images, or NAME=IMAGES for every camera, not both \
+             (got --camera {})",
+            plain[0]
+        );
+    }
+    if let Some(first) = images.first() {
+        anyhow::bail!(
+            "with --camera NAME=IMAGES give every camera's images there, not as arguments or \
+             --images (got {first})"
+        );
+    }
+    let mut out: Vec<CameraImages> = Vec::new();
+    for c in named {
+        let (name, input) = c.split_once('=').unwrap_or((c, ""));
+        if name.is_empty() || input.is_empty() {
+            anyhow::bail!("--camera {c}: expected NAME=IMAGES (a file, folder or glob)");
+        }
+        let files = collect_images(input)?;
+        match out.iter_mut().find(|cam| cam.name == name) {
+            Some(cam) => cam.images.extend(files),
+            None => out.push(CameraImages {
+                name: name.to_string(),
+                images: files,
+            }),
+        }
+    }
+    Ok(out)
+}
+
+/// Checks before any work that no output would overwrite an input image.
+fn check_outputs(
+    cameras: &[CameraImages],
+    outputs: &[&Path],
+    debug: Option<&Path>,
+) -> anyhow::Result<()> {
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    let inputs: HashSet<PathBuf> = cameras
+        .iter()
+        .flat_map(|c| &c.images)
+        .filter_map(|p| canon(p))
+        .collect();
+    for out in outputs {
+        let dir = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        if !dir.is_dir() {
+            anyhow::bail!(
+                "{}: the folder {} does not exist",
+                out.display(),
+                dir.display()
+            );
+        }
+        if canon(out).is_some_and(|p| inputs.contains(&p)) {
+            anyhow::bail!(
+                "{}: is an input image; it would be overwritten",
+                out.display()
+            );
+        }
+    }
+    if let Some(dir) = debug {
+        for c in cameras {
+            for img in &c.images {
+                let p = debug_image_path(dir, &c.name, img);
+                if canon(&p).is_some_and(|p| inputs.contains(&p)) {
+                    anyhow::bail!(
+                        "--debug-images {}: {} is an input image; it would be overwritten \
+                         (choose another folder)",
+                        dir.display(),
+                        p.display()
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A library error as the CLI reports it: no board anywhere exits 1, anything else 2.
+fn classify(e: DetectError) -> anyhow::Error {
+    if e.is_job_failure() {
+        anyhow::Error::new(SolveFailed(e.to_string()))
+    } else if matches!(e, DetectError::BoardTooLarge { .. }) {
+        anyhow::Error::new(e).context("--board")
+    } else {
+        anyhow::Error::new(e)
+    }
+}
+
+/// A progress bar on stderr when it is a terminal and not quiet.
+fn progress_bar(total_hint: usize, quiet: bool, what: &str) -> Option<indicatif::ProgressBar> {
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(total_hint as u64);
+    let style = indicatif::ProgressStyle::with_template(
+        "{msg} [{bar:40}] {pos}/{len} images ({elapsed}, eta {eta})",
+    )
+    .map(|s| s.progress_chars("=> "))
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_message(what.to_string());
+    Some(bar)
+}
+
+/// A detection run: the set found and where its outputs go.
+#[derive(Debug)]
+pub struct Detection {
+    /// What was found.
+    pub set: DetectedSet,
+    /// `--debug-images`.
+    pub debug_images: Option<PathBuf>,
+}
+
+impl Detection {
+    /// The observations found.
+    pub fn observations(&self) -> &Observations {
+        &self.set.observations
+    }
+}
+
+/// Parses the image flags, checks them and runs the detection (progress on stderr). `output`
+/// is the observations file the views' `image` paths are relative to, if any; `outputs` are
+/// every file the command will write (checked against the inputs first).
+pub fn detect(
+    positional: &[String],
+    args: &ImageArgs,
+    output: Option<&Path>,
+    outputs: &[&Path],
+    quiet: bool,
+) -> anyhow::Result<Detection> {
+    let spec = args.board.as_deref().context(
+        "--board is required with images: e.g. --board chessboard:9x6:25mm (inner corners) or \
+         --board aprilgrid:6x6:88mm:0.3",
+    )?;
+    let board = Board::parse(spec).context("--board")?;
+    let cameras = cameras(positional, args)?;
+    check_outputs(&cameras, outputs, args.debug_images.as_deref())?;
+    let total: usize = cameras.iter().map(|c| c.images.len()).sum();
+    let relative_to = output.map(|o| match o.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    });
+    let mut options = DetectOptions::default();
+    options.relative_to = relative_to;
+    let bar = progress_bar(total, quiet, &format!("detecting the {}", board.describe()));
+    let on_progress = |p: Progress<'_>| {
+        if let Some(b) = &bar {
+            b.set_position(p.done as u64);
+        }
+    };
+    let result = detect_set(&cameras, &board, &options, &on_progress);
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let set = result.map_err(classify)?;
+    for f in set.not_found() {
+        eprintln!(
+            "bacal: warning: {}: skipped: {}",
+            f.path.display(),
+            f.reason
+        );
+    }
+    Ok(Detection {
+        set,
+        debug_images: args.debug_images.clone(),
+    })
+}
+
+/// Writes the debug images, if asked (progress on stderr).
+pub fn write_debug(d: &Detection, quiet: bool) -> anyhow::Result<()> {
+    let Some(dir) = &d.debug_images else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("--debug-images {}", dir.display()))?;
+    let bar = progress_bar(d.set.images.len(), quiet, "writing debug images");
+    let on_progress = |p: Progress<'_>| {
+        if let Some(b) = &bar {
+            b.set_position(p.done as u64);
+        }
+    };
+    let result = write_debug_images(&d.set, dir, &on_progress);
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    result.with_context(|| format!("--debug-images {}", dir.display()))?;
+    Ok(())
+}
+
+/// The readable summary printed on stderr.
+pub fn summary_text(set: &DetectedSet) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let obs = &set.observations;
+    let _ = writeln!(
+        s,
+        "detect: {} ({}) found in {} of {} images",
+        set.board.describe(),
+        set.board.spec,
+        set.found(),
+        set.images.len()
+    );
+    for (ci, c) in obs.cameras.iter().enumerate() {
+        let n = set.images.iter().filter(|r| r.camera == ci).count();
+        let found = obs
+            .frames
+            .iter()
+            .flat_map(|f| &f.views)
+            .filter(|v| v.camera.index() == ci)
+            .count();
+        let _ = writeln!(
+            s,
+            "  camera \"{}\" ({}×{}): found in {found} of {n} images",
+            c.name, c.width, c.height
+        );
+    }
+    for u in &set.unmatched {
+        let _ = writeln!(
+            s,
+            "  unmatched: {} (frame {}: no image from {})",
+            u.path.display(),
+            u.frame,
+            u.missing.join(", ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  {} frames, {} views, {} points",
+        obs.frames.len(),
+        obs.frames.iter().map(|f| f.views.len()).sum::<usize>(),
+        obs.num_image_points()
+    );
+    s
+}
+
+/// `bacal.detect-summary/1`.
+pub fn summary_json(set: &DetectedSet, output: Option<&Path>, debug: Option<&Path>) -> Value {
+    let obs = &set.observations;
+    let cameras: serde_json::Map<String, Value> = obs
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(ci, c)| {
+            let images = set.images.iter().filter(|r| r.camera == ci).count();
+            let found = obs
+                .frames
+                .iter()
+                .flat_map(|f| &f.views)
+                .filter(|v| v.camera.index() == ci)
+                .count();
+            (
+                c.name.clone(),
+                json!({"width": c.width, "height": c.height, "images": images, "found": found}),
+            )
+        })
+        .collect();
+    let not_found: Vec<Value> = set
+        .images
+        .iter()
+        .filter_map(|r| match &r.outcome {
+            ba_core::detect::Outcome::NotFound(why) => Some(json!({
+                "camera": obs.cameras[r.camera].name,
+                "image": r.path.to_string_lossy(),
+                "frame": r.frame,
+                "reason": why.to_string(),
+            })),
+            ba_core::detect::Outcome::Found(_) => None,
+        })
+        .collect();
+    let unmatched: Vec<Value> = set
+        .unmatched
+        .iter()
+        .map(|u| {
+            json!({"camera": u.camera, "image": u.path.to_string_lossy(), "frame": u.frame,
+                   "missing": u.missing})
+        })
+        .collect();
+    json!({
+        "format": "bacal.detect-summary/1",
+        "board": set.board.spec,
+        "target": set.board.describe(),
+        "output": output.map(|p| p.to_string_lossy().into_owned()),
+        "debug_images": debug.map(|p| p.to_string_lossy().into_owned()),
+        "images": set.images.len(),
+        "found": set.found(),
+        "frames": obs.frames.len(),
+        "views": obs.frames.iter().map(|f| f.views.len()).sum::<usize>(),
+        "points": obs.num_image_points(),
+        "cameras": Value::Object(cameras),
+        "not_found": not_found,
+        "unmatched": unmatched,
+    })
+}
+
+/// Runs `bacal detect`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let d = detect(
+        &args.inputs,
+        &args.input,
+        Some(&args.output),
+        &[&args.output],
+        args.quiet,
+    )?;
+    // Everything is prepared before anything is written; the observations go last.
+    let text = d
+        .set
+        .to_json_string()
+        .context("preparing the observations")?;
+    let summary = args
+        .json
+        .then(|| summary_json(&d.set, Some(&args.output), d.debug_images.as_deref()));
+    write_debug(&d, args.quiet)?;
+    write_atomic(&args.output, text.as_bytes())
+        .with_context(|| format!("writing {}", args.output.display()))?;
+    if !args.quiet {
+        eprint!("{}", summary_text(&d.set));
+        eprintln!("  wrote {}", args.output.display());
+    }
+    if let Some(s) = summary {
+        println!("{}", to_pretty_string(&s).trim_end());
+    }
+    Ok(())
+}
+
+/// `calibrate --images …`: the image flags and `--save-observations`.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct CalibrateImages {
+    /// Image inputs, board and debug images (as `bacal detect`).
+    #[command(flatten)]
+    pub input: ImageArgs,
+    /// With --images: also write the detected corners (`bacal.observations/1`) here.
+    #[arg(long, value_name = "FILE")]
+    pub save_observations: Option<PathBuf>,
+}
+
+/// A detection made for `calibrate`, and its outputs.
+#[derive(Debug)]
+pub struct CalibrateDetection {
+    /// The detection.
+    pub detection: Detection,
+    /// `--save-observations` and the document to write there.
+    save: Option<(PathBuf, String)>,
+}
+
+impl CalibrateDetection {
+    /// Writes the debug images and `--save-observations` (call once the calibration has
+    /// succeeded, before its own outputs).
+    pub fn write(&self, quiet: bool) -> anyhow::Result<()> {
+        write_debug(&self.detection, quiet)?;
+        if let Some((path, text)) = &self.save {
+            write_atomic(path, text.as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(())
+    }
+}
+
+/// For `calibrate`: runs the detection when image flags are given (`None` otherwise).
+/// `outputs` are calibrate's own output files (checked against the input images).
+/// `other_input`: an observations file or `--control` was given too (an error with images).
+pub fn detect_for_calibrate(
+    args: &CalibrateImages,
+    other_input: bool,
+    outputs: &[&Path],
+    quiet: bool,
+) -> anyhow::Result<Option<CalibrateDetection>> {
+    if args.input.any() && other_input {
+        anyhow::bail!("--images replaces the observations file and --control: give one input");
+    }
+    if !args.input.any() {
+        if args.save_observations.is_some() {
+            anyhow::bail!("--save-observations needs --images and --board");
+        }
+        return Ok(None);
+    }
+    if args.input.images.is_empty() && !args.input.camera.iter().any(|c| c.contains('=')) {
+        anyhow::bail!(
+            "--board, --camera and --debug-images need --images IMAGE… (or --camera \
+             NAME=IMAGES for each camera)"
+        );
+    }
+    let save = args.save_observations.as_deref();
+    let mut all: Vec<&Path> = outputs.to_vec();
+    all.extend(save);
+    let detection = detect(&[], &args.input, save, &all, quiet)?;
+    if !quiet {
+        eprint!("{}", summary_text(&detection.set));
+    }
+    let save = match &args.save_observations {
+        Some(p) => Some((
+            p.clone(),
+            detection
+                .set
+                .to_json_string()
+                .context("preparing --save-observations")?,
+        )),
+        None => None,
+    };
+    Ok(Some(CalibrateDetection { detection, save }))
+}
