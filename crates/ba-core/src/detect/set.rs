@@ -35,7 +35,7 @@ use serde_json::{Value, json};
 use super::board::Board;
 use super::error::DetectError;
 use super::load::{image_size, read_gray};
-use super::{DetectedPoint, NotFound};
+use super::{DetectedPoint, GrayImage, NotFound};
 use crate::io::json::to_pretty_string;
 use crate::io::observations::{
     self, CameraIdx, CameraSpec, Frame, ImagePoint, Observations, PointId, TargetIdx, View,
@@ -287,6 +287,28 @@ pub fn detect_set(
     options: &DetectOptions,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<DetectedSet, DetectError> {
+    detect_set_with(
+        cameras,
+        board,
+        options,
+        &|image| board.detect(image),
+        progress,
+    )
+}
+
+/// A detector as [`detect_set_with`] calls it: one image in, the board's points (ids in the
+/// numbering of [`Board::target`]) or why none were found.
+pub type Detector<'a> = dyn Fn(&GrayImage) -> Result<Vec<DetectedPoint>, NotFound> + Sync + 'a;
+
+/// [`detect_set`] with another detector for `board` (its points are checked: ids within the
+/// board and distinct, positions finite).
+pub fn detect_set_with(
+    cameras: &[CameraImages],
+    board: &Board,
+    options: &DetectOptions,
+    detector: &Detector<'_>,
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<DetectedSet, DetectError> {
     let jobs = plan(cameras)?;
     let sizes = camera_sizes(cameras, &jobs)?;
     for (cam, &(w, h)) in cameras.iter().zip(&sizes) {
@@ -306,10 +328,7 @@ pub fn detect_set(
         .par_iter()
         .map(|job| {
             let outcome = read_gray(&job.path).map(|image| {
-                match board
-                    .detect(&image)
-                    .and_then(|pts| check_points(pts, board))
-                {
+                match detector(&image).and_then(|pts| check_points(pts, board)) {
                     Ok(points) => Outcome::Found(points),
                     Err(why) => Outcome::NotFound(why),
                 }
@@ -669,6 +688,153 @@ mod tests {
             relative_path(dir.path(), &img).unwrap(),
             PathBuf::from("imgs/a.png")
         );
+    }
+
+    /// Writes a `w × h` grey PNG whose top-left pixel is `marker` (the fake detector's cue).
+    fn write_png(path: &Path, w: u32, h: u32, marker: u8) {
+        let img = image::GrayImage::from_fn(w, h, |u, v| {
+            image::Luma([if u == 0 && v == 0 { marker } else { 128 }])
+        });
+        img.save(path).unwrap();
+    }
+
+    /// Finds a 3×2 "board" (ids 0..6) where the top-left pixel is 255, none where it is 0.
+    fn fake(image: &GrayImage) -> Result<Vec<DetectedPoint>, NotFound> {
+        if image.get_pixel(0, 0)[0] > 200.0 {
+            Ok((0..6)
+                .rev()
+                .map(|id| DetectedPoint {
+                    id,
+                    uv: [10.0 + id as f64, 20.0],
+                    sigma_px: 0.01 * (id + 1) as f64,
+                })
+                .collect())
+        } else {
+            Err(NotFound::NoTarget {
+                target: "3×2 chessboard".into(),
+                reason: "dark marker".into(),
+            })
+        }
+    }
+
+    #[test]
+    fn matches_frames_across_cameras_and_reports_the_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir(d.join("imgs")).unwrap();
+        let p = |name: &str| d.join("imgs").join(name);
+        write_png(&p("left01.png"), 40, 30, 255);
+        write_png(&p("left02.png"), 40, 30, 255);
+        write_png(&p("left10.png"), 40, 30, 0);
+        write_png(&p("right1.png"), 50, 20, 255);
+        write_png(&p("right03.png"), 50, 20, 255);
+        write_png(&p("right10.png"), 50, 20, 255);
+        let cams = [
+            CameraImages {
+                name: "left".into(),
+                images: vec![p("left10.png"), p("left02.png"), p("left01.png")],
+            },
+            CameraImages {
+                name: "right".into(),
+                images: vec![p("right03.png"), p("right10.png"), p("right1.png")],
+            },
+        ];
+        let board = Board::parse("chessboard:3x2:5mm").unwrap();
+        let mut options = DetectOptions::default();
+        options.relative_to = Some(d.to_path_buf());
+        let calls = AtomicUsize::new(0);
+        let set = detect_set_with(&cams, &board, &options, &fake, &|_| {
+            calls.fetch_add(1, Ordering::Relaxed);
+        })
+        .unwrap();
+        assert_eq!(calls.load(Ordering::Relaxed), 6);
+        assert_eq!(set.found(), 5);
+        let nf = set.not_found();
+        assert_eq!(nf.len(), 1);
+        assert!(nf[0].path.ends_with("left10.png"));
+        assert!(nf[0].reason.contains("dark marker"));
+        let obs = &set.observations;
+        assert_eq!(obs.units.as_deref(), Some("mm"));
+        assert_eq!((obs.cameras[0].width, obs.cameras[0].height), (40, 30));
+        assert_eq!((obs.cameras[1].width, obs.cameras[1].height), (50, 20));
+        // Frames 1 (both), 2 (left), 3 (right), 10 (right only: the board was not in left10).
+        let ids: Vec<&str> = obs.frames.iter().map(|f| f.id.as_str()).collect();
+        assert_eq!(ids, ["01", "02", "03", "10"]);
+        assert_eq!(obs.frames[0].views.len(), 2);
+        assert_eq!(obs.frames[0].views[0].camera, CameraIdx(0));
+        assert_eq!(obs.frames[0].views[1].camera, CameraIdx(1));
+        assert_eq!(
+            obs.frames[0].views[1].image.as_deref(),
+            Some("imgs/right1.png")
+        );
+        assert_eq!(obs.frames[3].views[0].camera, CameraIdx(1));
+        let pts = &obs.frames[0].views[0].points;
+        assert_eq!(
+            pts.iter().map(|p| p.id.0).collect::<Vec<_>>(),
+            [0, 1, 2, 3, 4, 5]
+        );
+        assert_eq!(pts[2].uv_px, nalgebra::Vector2::new(12.0, 20.0));
+        // left02 and right03 have no partner; frame 10 has both images, so it is matched.
+        let un: Vec<(&str, &str)> = set
+            .unmatched
+            .iter()
+            .map(|u| (u.frame.as_str(), u.missing[0].as_str()))
+            .collect();
+        assert_eq!(un, [("02", "right"), ("03", "left")]);
+        // The document reads back, with the added fields.
+        let doc = set.to_value().unwrap();
+        let back = observations::from_value(&doc, Path::new("obs.json")).unwrap();
+        assert_eq!(&back, obs);
+        assert_eq!(
+            doc["frames"][0]["views"][0]["corner_sigma_px"],
+            json!([0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+        );
+        assert_eq!(
+            doc["targets"]["board"]["board"],
+            json!("chessboard:3x2:5mm")
+        );
+    }
+
+    #[test]
+    fn bad_sets_fail_before_detection() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        write_png(&d.join("a1.png"), 40, 30, 255);
+        write_png(&d.join("a2.png"), 41, 30, 255);
+        write_png(&d.join("b1.png"), 40, 30, 0);
+        let board = Board::parse("chessboard:3x2:5mm").unwrap();
+        let opts = DetectOptions::default();
+        let run = |images: Vec<PathBuf>, board: &Board| {
+            let cams = [CameraImages {
+                name: "c".into(),
+                images,
+            }];
+            detect_set_with(&cams, board, &opts, &fake, &|_| {})
+        };
+        let e = run(vec![d.join("a1.png"), d.join("a2.png")], &board).unwrap_err();
+        assert!(e.to_string().contains("must have one size"), "{e}");
+        let big = Board::parse("chessboard:12x5:5mm").unwrap();
+        let e = run(vec![d.join("a1.png")], &big).unwrap_err();
+        assert!(matches!(e, DetectError::BoardTooLarge { .. }), "{e}");
+        let e = run(vec![d.join("b1.png")], &board).unwrap_err();
+        assert!(e.is_job_failure());
+        assert!(
+            e.to_string()
+                .contains("b1.png: no 3×2 chessboard found: dark marker"),
+            "{e}"
+        );
+        std::fs::write(d.join("bad1.png"), b"not a png").unwrap();
+        std::fs::write(d.join("bad2.png"), b"not a png").unwrap();
+        let e = run(vec![d.join("bad1.png"), d.join("bad2.png")], &board).unwrap_err();
+        assert!(!e.is_job_failure());
+        assert!(
+            e.to_string().contains("bad1.png: not a PNG or JPEG image"),
+            "{e}"
+        );
+        let e = collect_images(d.join("nothing*.png").to_str().unwrap()).unwrap_err();
+        assert!(e.to_string().contains("matches no file"), "{e}");
+        let found = collect_images(d.to_str().unwrap()).unwrap();
+        assert_eq!(found.len(), 5);
     }
 
     #[test]
