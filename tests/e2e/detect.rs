@@ -1,0 +1,437 @@
+//! `bacal detect` and `bacal calibrate --images`: bad input (exit 2 naming the file or flag,
+//! nothing written), no board anywhere (exit 1, a reason per image), and real images.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use image::{GrayImage, Luma, Rgb, RgbImage};
+use serde_json::Value;
+
+use crate::util::{read_json, run, stderr};
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Every file under `dir`, recursively.
+fn files(dir: &Path) -> BTreeSet<PathBuf> {
+    let mut out = BTreeSet::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(p);
+            }
+        }
+    }
+    out
+}
+
+/// A plain grey image: no board in it.
+fn grey(path: &Path, w: u32, h: u32) {
+    GrayImage::from_fn(w, h, |u, v| Luma([(100 + (u + v) % 7) as u8]))
+        .save(path)
+        .unwrap();
+}
+
+/// Runs bacal in `dir` and checks that it failed with `code`, its message holds every fragment,
+/// and it wrote nothing in `dir`.
+fn fails(dir: &Path, args: &[&str], code: i32, fragments: &[&str]) -> String {
+    let before = files(dir);
+    let out: Output = run(args);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+    for f in fragments {
+        assert!(err.contains(f), "{args:?}: expected {f:?} in: {err}");
+    }
+    assert_eq!(files(dir), before, "{args:?} wrote files");
+    assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
+    err
+}
+
+#[test]
+fn bad_input_exits_2_naming_the_file_or_flag_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("obs.json");
+    let debug = d.join("debug");
+    grey(&d.join("a01.png"), 64, 48);
+    // Not an image, whatever its name.
+    let text = d.join("notes01.jpg");
+    std::fs::write(&text, "id x y\n0 1 2\n").unwrap();
+    // A truncated JPEG (the decoder alone would accept it).
+    let mut jpeg = Vec::new();
+    RgbImage::from_fn(64, 48, |u, v| Rgb([(u * 4) as u8, (v * 5) as u8, 90]))
+        .write_to(
+            &mut std::io::Cursor::new(&mut jpeg),
+            image::ImageFormat::Jpeg,
+        )
+        .unwrap();
+    let cut = d.join("cut02.jpg");
+    std::fs::write(&cut, &jpeg[..jpeg.len() * 2 / 3]).unwrap();
+    let empty = d.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let board = "chessboard:9x6:25mm";
+    let common = ["--output", s(&out), "--debug-images", s(&debug)];
+    let detect = |extra: &[&str]| -> Vec<String> {
+        let mut v = vec!["detect".to_string()];
+        v.extend(extra.iter().map(|x| x.to_string()));
+        v.extend(common.iter().map(|x| x.to_string()));
+        v
+    };
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (
+            detect(&[s(&text), "--board", board]),
+            vec!["notes01.jpg", "not a PNG or JPEG image"],
+        ),
+        (
+            detect(&[s(&d.join("a01.png")), s(&cut), "--board", board]),
+            vec!["cut02.jpg", "truncated JPEG"],
+        ),
+        (
+            detect(&[s(&empty), "--board", board]),
+            vec!["empty", "no images in this folder"],
+        ),
+        (
+            detect(&[&format!("{}/nothing*.png", s(d)), "--board", board]),
+            vec!["nothing*.png", "matches no file"],
+        ),
+        (
+            detect(&[s(&d.join("missing.png")), "--board", board]),
+            vec!["missing.png", "no such file"],
+        ),
+        (
+            detect(&[s(&d.join("a01.png")), "--board", "chessboard:9by6:25mm"]),
+            vec!["--board", "\"9by6\"", "COLSxROWS"],
+        ),
+        (
+            detect(&[s(&d.join("a01.png")), "--board", "chessboard:9x6:25parsecs"]),
+            vec!["--board", "unknown unit \"parsecs\""],
+        ),
+        (
+            detect(&[s(&d.join("a01.png")), "--board", "aprilgrid:6x6:88mm"]),
+            vec!["--board", "aprilgrid:COLSxROWS:TAG[UNIT]:SPACING"],
+        ),
+        (
+            detect(&[s(&d.join("a01.png")), "--board", "dartboard:9x6:25mm"]),
+            vec!["--board", "unknown board type \"dartboard\""],
+        ),
+        (
+            detect(&[s(&d.join("a01.png"))]),
+            vec!["--board is required"],
+        ),
+        // 64×48 px cannot hold 10×7 squares of 4 px and more: this one has 21×16.
+        (
+            detect(&[s(&d.join("a01.png")), "--board", "chessboard:20x15:1cm"]),
+            vec!["--board", "21×16 squares", "64×48"],
+        ),
+        (
+            detect(&[
+                "--camera",
+                &format!("left={}", s(&d.join("a01.png"))),
+                "--camera",
+                "right",
+                "--board",
+                board,
+            ]),
+            vec!["--camera"],
+        ),
+    ];
+    for (args, fragments) in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails(d, &args, 2, fragments);
+    }
+    // Images of one camera must share one size.
+    grey(&d.join("a02.png"), 60, 48);
+    fails(
+        d,
+        &[
+            "detect",
+            s(&d.join("a01.png")),
+            s(&d.join("a02.png")),
+            "--board",
+            board,
+            "--output",
+            s(&out),
+        ],
+        2,
+        &["a02.png", "one size"],
+    );
+    // The same bad input through calibrate --images.
+    let cal = d.join("cal.json");
+    let saved = d.join("saved.json");
+    fails(
+        d,
+        &[
+            "calibrate",
+            "--images",
+            s(&cut),
+            "--board",
+            board,
+            "--output",
+            s(&cal),
+            "--save-observations",
+            s(&saved),
+        ],
+        2,
+        &["cut02.jpg", "truncated JPEG"],
+    );
+    fails(
+        d,
+        &[
+            "calibrate",
+            "--images",
+            s(&d.join("a01.png")),
+            "--board",
+            "chessboard:9x6:-1mm",
+            "--output",
+            s(&cal),
+        ],
+        2,
+        &["--board", "\"-1mm\""],
+    );
+}
+
+#[test]
+fn no_board_in_any_image_exits_1_with_a_reason_per_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let imgs = d.join("imgs");
+    std::fs::create_dir(&imgs).unwrap();
+    for i in 1..=3 {
+        grey(&imgs.join(format!("view{i:02}.png")), 320, 240);
+    }
+    let err = fails(
+        d,
+        &[
+            "detect",
+            s(&imgs),
+            "--board",
+            "chessboard:9x6:25mm",
+            "--output",
+            s(&d.join("obs.json")),
+            "--debug-images",
+            s(&d.join("debug")),
+            "--json",
+        ],
+        1,
+        &["no 9×6 chessboard found in any of the 3 images"],
+    );
+    for i in 1..=3 {
+        let line = err
+            .lines()
+            .find(|l| l.contains(&format!("view{i:02}.png")))
+            .unwrap_or_else(|| panic!("no line for view{i:02}: {err}"));
+        assert!(line.contains("no 9×6 chessboard found"), "{line}");
+    }
+    fails(
+        d,
+        &[
+            "calibrate",
+            "--images",
+            s(&imgs),
+            "--board",
+            "chessboard:9x6:25mm",
+            "--output",
+            s(&d.join("cal.json")),
+            "--save-observations",
+            s(&d.join("saved.json")),
+        ],
+        1,
+        &[
+            "view02.png",
+            "no 9×6 chessboard found in any of the 3 images",
+        ],
+    );
+}
+
+/// `shared/data/NAME`: beside the repository (CI and the main clone), or under `$BACAL_SHARED`.
+fn shared_data(name: &str) -> Option<PathBuf> {
+    let mut roots = Vec::new();
+    if let Some(s) = std::env::var_os("BACAL_SHARED") {
+        roots.push(PathBuf::from(s));
+    }
+    roots.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
+    roots
+        .into_iter()
+        .map(|r| r.join("data").join(name))
+        .find(|p| p.is_dir())
+}
+
+fn fixture(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures")
+        .join(rel)
+}
+
+/// `{(frame, camera): {id: [u, v]}}` of an observations document.
+fn corners(doc: &Value) -> std::collections::BTreeMap<(String, String), Vec<(u64, f64, f64)>> {
+    let mut out = std::collections::BTreeMap::new();
+    for f in doc["frames"].as_array().unwrap() {
+        for v in f["views"].as_array().unwrap() {
+            let pts = v["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| {
+                    (
+                        p[0].as_u64().unwrap(),
+                        p[1].as_f64().unwrap(),
+                        p[2].as_f64().unwrap(),
+                    )
+                })
+                .collect();
+            out.insert(
+                (
+                    f["id"].as_str().unwrap().to_string(),
+                    v["camera"].as_str().unwrap().to_string(),
+                ),
+                pts,
+            );
+        }
+    }
+    out
+}
+
+#[test]
+fn opencv_stereo_set_matches_opencv_corners_and_calibration() {
+    let Some(data) = shared_data("opencv-stereo-chessboard") else {
+        eprintln!(
+            "skipped: shared/data/opencv-stereo-chessboard is not beside the repository (set \
+             BACAL_SHARED to the shared folder)"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let obs = d.join("obs.json");
+    let debug = d.join("debug");
+    let left = format!("left={}/left*.jpg", s(&data));
+    let right = format!("right={}/right*.jpg", s(&data));
+    let board = "chessboard:9x6";
+    let out = run(&[
+        "detect",
+        "--camera",
+        &left,
+        "--camera",
+        &right,
+        "--board",
+        board,
+        "--output",
+        s(&obs),
+        "--debug-images",
+        s(&debug),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["format"], "bacal.detect-summary/1");
+    assert_eq!(summary["images"], 26);
+    assert_eq!(summary["found"], 26, "{summary}");
+    assert_eq!(summary["unmatched"].as_array().unwrap().len(), 0);
+    assert_eq!(files(&debug).len(), 26);
+    assert!(debug.join("left/left01.png").is_file());
+
+    let doc = read_json(&obs);
+    assert_eq!(doc["cameras"]["left"]["width"], 640);
+    assert_eq!(doc["cameras"]["right"]["height"], 480);
+    assert_eq!(doc["frames"].as_array().unwrap().len(), 13);
+    let image = doc["frames"][0]["views"][1]["image"].as_str().unwrap();
+    assert!(
+        image.ends_with("opencv-stereo-chessboard/right01.jpg"),
+        "{image}"
+    );
+    assert!(
+        d.join(image).is_file(),
+        "image path relative to the file: {image}"
+    );
+
+    // Against OpenCV's corners: ids either as OpenCV's or all reversed (the 180° turn of a
+    // symmetric board), but the same way round in both views of a frame.
+    let ours = corners(&doc);
+    let theirs = corners(&read_json(&fixture("opencv-stereo/observations.json")));
+    assert_eq!(ours.len(), theirs.len());
+    let (mut sum, mut n, mut max) = (0.0, 0usize, 0.0f64);
+    let mut way: std::collections::BTreeMap<String, bool> = Default::default();
+    for ((frame, cam), pts) in &theirs {
+        let mine = &ours[&(frame.clone(), cam.clone())];
+        assert_eq!(mine.len(), 54, "{frame} {cam}");
+        let dist = |reversed: bool| -> Vec<f64> {
+            pts.iter()
+                .map(|&(id, u, v)| {
+                    let want = if reversed { 53 - id } else { id };
+                    let m = mine.iter().find(|p| p.0 == want).unwrap();
+                    ((m.1 - u).powi(2) + (m.2 - v).powi(2)).sqrt()
+                })
+                .collect()
+        };
+        let (direct, reversed) = (dist(false), dist(true));
+        let rev = reversed.iter().sum::<f64>() < direct.iter().sum::<f64>();
+        if let Some(&w) = way.get(frame) {
+            assert_eq!(
+                w, rev,
+                "frame {frame}: the two cameras number the board differently"
+            );
+        }
+        way.insert(frame.clone(), rev);
+        for e in if rev { reversed } else { direct } {
+            sum += e;
+            n += 1;
+            max = max.max(e);
+        }
+    }
+    let mean = sum / n as f64;
+    eprintln!("bacal vs OpenCV cornerSubPix: mean {mean:.4} px, max {max:.4} px over {n}");
+    assert!(mean <= 0.05, "mean {mean} px");
+    assert!(max <= 0.3, "max {max} px");
+
+    // calibrate --images: the same detection, then the calibration, which agrees with the one
+    // from OpenCV's corners within 0.2 σ.
+    let cal = d.join("cal.json");
+    let saved = d.join("saved.json");
+    let out = run(&[
+        "calibrate",
+        "--camera",
+        &left,
+        "--camera",
+        &right,
+        "--board",
+        board,
+        "--output",
+        s(&cal),
+        "--save-observations",
+        s(&saved),
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(corners(&read_json(&saved)), ours);
+    let cal_ref = d.join("cal_ref.json");
+    let out = run(&[
+        "calibrate",
+        s(&fixture("opencv-stereo/observations.json")),
+        "--output",
+        s(&cal_ref),
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (a, b) = (read_json(&cal), read_json(&cal_ref));
+    for cam in ["left", "right"] {
+        let (ca, cb) = (&a["cameras"][cam], &b["cameras"][cam]);
+        assert_eq!(ca["model"], cb["model"], "{cam}");
+        for (name, sd) in cb["std"].as_object().unwrap() {
+            let (x, y) = (
+                ca["intrinsics"][name].as_f64().unwrap(),
+                cb["intrinsics"][name].as_f64().unwrap(),
+            );
+            let sd = sd.as_f64().unwrap();
+            assert!(
+                (x - y).abs() <= 0.2 * sd,
+                "{cam}.{name}: {x} vs OpenCV corners' {y} (σ {sd})"
+            );
+        }
+    }
+}
