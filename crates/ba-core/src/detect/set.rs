@@ -740,8 +740,9 @@ mod tests {
             },
         ];
         let board = Board::parse("chessboard:3x2:5mm").unwrap();
-        let mut options = DetectOptions::default();
-        options.relative_to = Some(d.to_path_buf());
+        let options = DetectOptions {
+            relative_to: Some(d.to_path_buf()),
+        };
         let calls = AtomicUsize::new(0);
         let set = detect_set_with(&cams, &board, &options, &fake, &|_| {
             calls.fetch_add(1, Ordering::Relaxed);
