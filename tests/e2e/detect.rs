@@ -268,8 +268,11 @@ fn fixture(rel: &str) -> PathBuf {
         .join(rel)
 }
 
-/// `{(frame, camera): {id: [u, v]}}` of an observations document.
-fn corners(doc: &Value) -> std::collections::BTreeMap<(String, String), Vec<(u64, f64, f64)>> {
+/// The views of an observations document: `(frame, camera)` → `[(id, u, v)]`.
+type Corners = std::collections::BTreeMap<(String, String), Vec<(u64, f64, f64)>>;
+
+/// The corners of every view of `doc`.
+fn corners(doc: &Value) -> Corners {
     let mut out = std::collections::BTreeMap::new();
     for f in doc["frames"].as_array().unwrap() {
         for v in f["views"].as_array().unwrap() {
