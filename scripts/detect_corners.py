@@ -1,5 +1,10 @@
 #!/usr/bin/env python3
-"""Detect the chessboard corners of OpenCV's stereo sample images and write bacal fixtures.
+"""OpenCV's reference corners of OpenCV's stereo sample images, written as bacal fixtures.
+
+This script is only the OpenCV reference for comparisons: it is hard-wired to one data set
+and made `fixtures/opencv-stereo/`, against which bacal's own detector is tested. To get
+corners from your images use `bacal detect` (or `bacal calibrate --images`), see
+docs/calibration.md.
 
     python3 scripts/detect_corners.py [--data DIR] [--out DIR]
 
