@@ -301,6 +301,7 @@ fn corners(doc: &Value) -> Corners {
 }
 
 #[test]
+#[ignore = "needs the chessboard detector (branch chessboard)"]
 fn opencv_stereo_set_matches_opencv_corners_and_calibration() {
     let Some(data) = shared_data("opencv-stereo-chessboard") else {
         eprintln!(
@@ -436,5 +437,129 @@ fn opencv_stereo_set_matches_opencv_corners_and_calibration() {
                 "{cam}.{name}: {x} vs OpenCV corners' {y} (σ {sd})"
             );
         }
+    }
+}
+
+/// The truth of a rendered set: the camera and each view's pose.
+struct Rendered {
+    camera: ba_core::camera::Camera,
+    poses: Vec<ba_core::geometry::Pose>,
+    board: ba_core::undistort::render::Board,
+}
+
+/// Renders `n` views of a 9×6 board (30 mm squares) through a brown camera, half as 16-bit
+/// PNG, half as 8-bit JPEG, named `view01…`.
+fn render_set(dir: &Path, n: usize) -> Rendered {
+    use ba_core::undistort::render::{Board, render_chessboard};
+    use nalgebra::{UnitQuaternion, Vector3};
+    let p = [520.0, 518.0, 321.5, 242.0, -0.18, 0.05, 0.0, 0.0, 0.0];
+    let camera =
+        ba_core::camera::Camera::from_name_and_params("brown", &p, 640, 480, None).unwrap();
+    let board = Board {
+        rows: 6,
+        cols: 9,
+        spacing: 30.0,
+    };
+    let centre = Vector3::new(4.0 * 30.0, 2.5 * 30.0, 0.0);
+    let mut poses = Vec::new();
+    for i in 0..n {
+        let a = i as f64 / n as f64 * std::f64::consts::TAU;
+        // Tilts of 20–35° about varying axes, a little roll, 520–620 mm away, off centre.
+        let tilt = (20.0 + 15.0 * (i % 2) as f64).to_radians();
+        let q = UnitQuaternion::from_euler_angles(tilt * a.cos(), tilt * a.sin(), 0.1 * a.sin());
+        let shift = Vector3::new(40.0 * a.sin(), 30.0 * a.cos(), 520.0 + 25.0 * i as f64);
+        let t = shift - q * centre;
+        poses.push(ba_core::geometry::Pose::new(q, t));
+    }
+    for (i, pose) in poses.iter().enumerate() {
+        let img = render_chessboard(&camera, pose, &board, 640, 480, 3);
+        if i % 2 == 0 {
+            img.save(dir.join(format!("view{:02}.png", i + 1))).unwrap();
+        } else {
+            let g8 = GrayImage::from_fn(640, 480, |u, v| {
+                Luma([(f64::from(img.get_pixel(u, v)[0]) / 257.0).round() as u8])
+            });
+            image::DynamicImage::ImageLuma8(g8)
+                .save(dir.join(format!("view{:02}.jpg", i + 1)))
+                .unwrap();
+        }
+    }
+    Rendered {
+        camera,
+        poses,
+        board,
+    }
+}
+
+#[test]
+#[ignore = "needs the chessboard detector (branch chessboard)"]
+fn calibrate_from_rendered_images_recovers_the_camera() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let imgs = d.join("imgs");
+    std::fs::create_dir(&imgs).unwrap();
+    let t0 = std::time::Instant::now();
+    let truth = render_set(&imgs, 6);
+    eprintln!("rendered in {:.1} s", t0.elapsed().as_secs_f64());
+    let (cal, saved) = (d.join("cal.json"), d.join("obs.json"));
+    let out = run(&[
+        "calibrate",
+        "--images",
+        s(&imgs),
+        "--board",
+        "chessboard:9x6:30mm",
+        "--model",
+        "brown:k1,k2",
+        "--output",
+        s(&cal),
+        "--save-observations",
+        s(&saved),
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The corners against the true projections (ids as rendered, or the whole view reversed).
+    let obs = read_json(&saved);
+    assert_eq!(obs["units"], "mm");
+    assert_eq!(obs["targets"]["board"]["cols"], 9);
+    let views = corners(&obs);
+    assert_eq!(views.len(), 6, "the board is found in every view");
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (i, pose) in truth.poses.iter().enumerate() {
+        let pts = &views[&(format!("{:02}", i + 1), "cam0".to_string())];
+        assert_eq!(pts.len(), 54);
+        let err = |reversed: bool| -> Vec<f64> {
+            pts.iter()
+                .map(|&(id, u, v)| {
+                    let id = if reversed { 53 - id } else { id } as u32;
+                    let p = truth.board.corner(id / 9, id % 9);
+                    let want = truth.camera.project(&pose.transform_point(&p)).unwrap();
+                    ((u - want.x).powi(2) + (v - want.y).powi(2)).sqrt()
+                })
+                .collect()
+        };
+        let (a, b) = (err(false), err(true));
+        let e = if a.iter().sum::<f64>() <= b.iter().sum::<f64>() {
+            a
+        } else {
+            b
+        };
+        sum += e.iter().sum::<f64>();
+        n += e.len();
+    }
+    let mean = sum / n as f64;
+    eprintln!("rendered views: mean corner error {mean:.4} px against the truth");
+    assert!(mean < 0.05, "mean corner error {mean} px");
+    // The calibration against the truth.
+    let c = &read_json(&cal)["cameras"]["cam0"];
+    let want = truth.camera.params();
+    for (k, name) in ["fx", "fy", "cx", "cy", "k1", "k2"].iter().enumerate() {
+        let got = c["intrinsics"][name].as_f64().unwrap();
+        let sd = c["std"][name].as_f64().unwrap();
+        eprintln!("{name}: {got:.5} (truth {:.5}, σ {sd:.5})", want[k]);
+        assert!(
+            (got - want[k]).abs() <= 5.0 * sd,
+            "{name}: {got} vs truth {} (σ {sd})",
+            want[k]
+        );
     }
 }
