@@ -1,0 +1,276 @@
+//! Chessboard detection: the inner corners of a `cols × rows` board, numbered `r·cols + c`.
+//!
+//! ```text
+//! image ──blur σ──▶ saddle response S = I_xy² − I_xx I_yy ──5×5 maxima──▶ peaks   (saddle)
+//!       ──X-junction test on a circle: 4 alternating sectors, two lines──▶ junctions (junction)
+//!       ──grow from seeds by local prediction (curvature-tolerant), lines and polarity
+//!         checked──▶ an n_i × n_j grid                                                (grid)
+//!       ──size, handedness, colour, image direction──▶ ids r·cols + c             (numbering)
+//!       ──gradient-orthogonality refinement, OpenCV's cornerSubPix──▶ uv, sigma_px   (subpix)
+//! ```
+//! `cols` is the number of inner corners along a row (OpenCV's `patternSize.width`), `rows`
+//! the number of rows; id `r·cols + c` has board coordinates `(c·s, r·s, 0)` as in
+//! [`crate::io::observations`]. The numbering rule (the same in every view, so that all views
+//! of one camera and both cameras of a stereo pair agree) is documented in [`numbering`]: in
+//! short, board `x → y` turns clockwise in the image, the board's corner square at corner 0 is
+//! dark (this fixes boards with `cols + rows` odd, such as OpenCV's 9×6, and matches
+//! OpenCV's numbering on its stereo sample), and for `cols + rows` even the diagonal from
+//! corner 0 points to the right in the image.
+//!
+//! **Partial boards are rejected** ([`NotFound::Rejected`]): every one of the `cols·rows`
+//! corners must be found, since a part of a board cannot be numbered with certainty. A grid
+//! larger than `cols × rows` (a wrong board size, or a bigger board) is rejected too.
+//!
+//! Lens distortion and perspective only enter through the grid growth, which predicts each
+//! corner from its neighbours (quadratic along curved rows, parallelograms across), so
+//! fisheye images with strongly curved board lines are handled as pinhole ones are.
+
+mod grid;
+mod junction;
+pub mod numbering;
+mod plane;
+mod saddle;
+mod subpix;
+
+#[cfg(test)]
+mod tests;
+
+use nalgebra::Vector2;
+
+use super::{DetectedPoint, GrayImage, NotFound};
+use grid::{Grower, Index};
+use plane::Plane;
+use subpix::Termination;
+
+/// Settings of [`find_chessboard`].
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub struct ChessboardOptions {
+    /// Half-width in pixels of the sub-pixel refinement window: 11, a 23×23 window, as
+    /// OpenCV's `cornerSubPix(img, corners, (11, 11), …)` in OpenCV's calibration sample and
+    /// in `scripts/detect_corners.py` (OpenCV's `winSize` *is* the half-width). Where the
+    /// board's squares are so small that the window would reach the next parallel edge, it
+    /// shrinks to 0.7 × the local spacing across the grid lines (never below 2).
+    pub refine_half_width: usize,
+    /// Largest number of refinement steps (OpenCV's `TermCriteria` count, 30).
+    pub refine_max_iterations: usize,
+    /// The refinement stops when a step is shorter than this, in pixels (OpenCV's
+    /// `TermCriteria` epsilon, 1e-3).
+    pub refine_epsilon: f64,
+    /// σ (pixels) of the Gaussian blur before the saddle response and the junction test.
+    pub blur_sigma: f64,
+    /// At most this many saddle peaks are examined (strongest first).
+    pub max_candidates: usize,
+}
+
+impl Default for ChessboardOptions {
+    fn default() -> Self {
+        ChessboardOptions {
+            refine_half_width: 11,
+            refine_max_iterations: 30,
+            refine_epsilon: 1e-3,
+            blur_sigma: 1.5,
+            max_candidates: 4000,
+        }
+    }
+}
+
+/// Saddle peaks below this fraction of the strongest are not examined.
+const RELATIVE_THRESHOLD: f32 = 1e-4;
+/// Nor are saddle peaks below this response (grey levels² per pixel⁴). An ideal corner of
+/// contrast `C` blurred to a total σ has `S = (C / (π σ²))²`: 0.25 is a contrast of 14 grey
+/// levels at σ = 2.5 px, while sensor noise of 5 grey levels gives `S` of a few hundredths
+/// after the blur.
+const ABSOLUTE_THRESHOLD: f32 = 0.25;
+/// The refinement window's half-width is at most this fraction of the local spacing.
+const WINDOW_FRACTION: f64 = 1.0;
+/// At most this many seeds are grown before giving up.
+const MAX_SEEDS: usize = 400;
+
+/// Finds the `cols × rows` inner corners of a chessboard in `image`.
+///
+/// On success every one of the `cols·rows` corners is returned, sorted by id, numbered by the
+/// rule of [`numbering`]; `sigma_px` is the refinement's estimate of each position's standard
+/// deviation. A board seen only in part, or a grid of another size, is
+/// [`NotFound::Rejected`]; no board-like grid at all is [`NotFound::NoTarget`]. Boards need
+/// at least 3 corners each way.
+pub fn find_chessboard(
+    image: &GrayImage,
+    cols: usize,
+    rows: usize,
+    options: &ChessboardOptions,
+) -> Result<Vec<DetectedPoint>, NotFound> {
+    let target = format!("{cols}×{rows} chessboard");
+    let no_target = |reason: String| NotFound::NoTarget {
+        target: target.clone(),
+        reason,
+    };
+    if cols < 3 || rows < 3 {
+        return Err(no_target(format!(
+            "a board needs at least 3×3 inner corners, not {cols}×{rows}"
+        )));
+    }
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    if w < 16 || h < 16 {
+        return Err(no_target(format!("the image ({w}×{h}) is too small")));
+    }
+    let plane = Plane::new(w, h, image.as_raw().clone());
+    let blurred = plane.gaussian_blur(options.blur_sigma.max(0.5));
+    let response = saddle::saddle_response(&blurred);
+    let peaks = saddle::peaks(
+        &response,
+        RELATIVE_THRESHOLD,
+        ABSOLUTE_THRESHOLD,
+        options.max_candidates,
+    );
+    let circles = junction::Circles::new();
+    let mut junctions = Vec::new();
+    let mut classified = 0;
+    let mut largest: Option<(usize, usize, usize)> = None;
+    // Peaks are examined in growing batches, strongest first: a board's corners are usually
+    // among the strongest saddles, so most images need only the first batch.
+    for limit in batch_limits(cols * rows, peaks.len()) {
+        junctions.extend(
+            peaks[classified..limit]
+                .iter()
+                .filter_map(|p| circles.classify(&blurred, p.uv, p.response)),
+        );
+        classified = limit;
+        if junctions.len() < cols * rows {
+            continue;
+        }
+        let index = Index::new(&junctions, w, h, 16.0);
+        let grower = Grower {
+            junctions: &junctions,
+            index: &index,
+            blurred: &blurred,
+            max_extent: cols.max(rows) as i32 + 1,
+        };
+        let mut tried = vec![false; junctions.len()];
+        let mut grown = 0;
+        for seed in 0..junctions.len() {
+            if tried[seed] {
+                continue;
+            }
+            tried[seed] = true;
+            let Some(grid) = grower.grow(seed) else {
+                continue;
+            };
+            grown += 1;
+            for &k in grid.cells.values() {
+                tried[k] = true;
+            }
+            let (i0, i1, j0, j1) = grid.bounds();
+            let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
+            let complete = grid.cells.len() == ni * nj;
+            let sized = (ni, nj) == (cols, rows) || (ni, nj) == (rows, cols);
+            if complete && sized {
+                let mut positions = vec![Vector2::zeros(); ni * nj];
+                for (&(i, j), &k) in &grid.cells {
+                    positions[(i - i0) as usize + (j - j0) as usize * ni] = junctions[k].uv;
+                }
+                return finish(&plane, &blurred, &positions, ni, nj, cols, rows, options).map_err(
+                    |reason| NotFound::Rejected {
+                        target: target.clone(),
+                        reason,
+                    },
+                );
+            }
+            if largest.is_none_or(|(n, _, _)| grid.cells.len() > n) {
+                largest = Some((grid.cells.len(), ni, nj));
+            }
+            if grown >= MAX_SEEDS {
+                break;
+            }
+        }
+    }
+    match largest {
+        Some((n, ni, nj)) if n >= 9 => Err(NotFound::Rejected {
+            target: target.clone(),
+            reason: if ni * nj > cols * rows || ni.max(nj) > cols.max(rows) {
+                format!(
+                    "the largest grid found spans {ni}×{nj} corners, more than {cols}×{rows} \
+                     (is the board size right?)"
+                )
+            } else {
+                format!(
+                    "only {n} of {} corners found together (largest grid {ni}×{nj}); partial \
+                     boards are rejected",
+                    cols * rows
+                )
+            },
+        }),
+        _ => Err(no_target(format!(
+            "no chessboard-like grid among {} corner-like points",
+            junctions.len()
+        ))),
+    }
+}
+
+/// The numbers of strongest peaks examined in turn: about 8 per board corner first, then
+/// 4 times as many each time, up to all of them.
+fn batch_limits(corners: usize, peaks: usize) -> Vec<usize> {
+    let mut limits = Vec::new();
+    let mut limit = (8 * corners).max(400);
+    while limit < peaks {
+        limits.push(limit);
+        limit *= 4;
+    }
+    limits.push(peaks);
+    limits
+}
+
+/// Numbers and refines a complete grid.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    plane: &Plane,
+    blurred: &Plane,
+    positions: &[Vector2<f64>],
+    ni: usize,
+    nj: usize,
+    cols: usize,
+    rows: usize,
+    options: &ChessboardOptions,
+) -> Result<Vec<DetectedPoint>, String> {
+    let order = numbering::number(positions, ni, nj, cols, rows, blurred).map_err(|e| match e {
+        numbering::Ambiguity::Size => "the grid's size does not match the board".to_string(),
+        numbering::Ambiguity::Unreadable(why) => format!("cannot number the grid: {why}"),
+    })?;
+    let termination = Termination {
+        max_iterations: options.refine_max_iterations.max(1),
+        epsilon: options.refine_epsilon,
+    };
+    let mut out = Vec::with_capacity(order.len());
+    for (id, &k) in order.iter().enumerate() {
+        let p = positions[k];
+        let (i, j) = (k % ni, k / ni);
+        let neighbour = |di: i64, dj: i64| -> Option<Vector2<f64>> {
+            let (a, b) = (i as i64 + di, j as i64 + dj);
+            (a >= 0 && b >= 0 && (a as usize) < ni && (b as usize) < nj)
+                .then(|| positions[a as usize + b as usize * ni])
+        };
+        let g = neighbour(1, 0)
+            .map(|q| q - p)
+            .or_else(|| neighbour(-1, 0).map(|q| p - q));
+        let hh = neighbour(0, 1)
+            .map(|q| q - p)
+            .or_else(|| neighbour(0, -1).map(|q| p - q));
+        let half_width = match (g, hh) {
+            (Some(g), Some(hh)) => {
+                let sin = (g.x * hh.y - g.y * hh.x).abs() / (g.norm() * hh.norm()).max(1e-12);
+                let spacing = g.norm().min(hh.norm()) * sin;
+                options
+                    .refine_half_width
+                    .min(((WINDOW_FRACTION * spacing).floor() as usize).max(2))
+            }
+            _ => options.refine_half_width,
+        };
+        let refined = subpix::refine(plane, p, half_width, termination);
+        out.push(DetectedPoint {
+            id,
+            uv: [refined.uv.x, refined.uv.y],
+            sigma_px: refined.sigma_px,
+        });
+    }
+    Ok(out)
+}

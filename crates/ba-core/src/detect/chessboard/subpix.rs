@@ -1,0 +1,225 @@
+//! Sub-pixel refinement by gradient orthogonality, as OpenCV's `cornerSubPix` computes it.
+//!
+//! ```text
+//! at a corner q every image gradient g_i at a pixel p_i near q is orthogonal to p_i − q
+//! (on an edge through q the gradient is normal to the edge; in a flat square it is zero):
+//!     q = argmin Σ_i w_i (g_iᵀ (p_i − q))²
+//!       = (Σ w_i g_i g_iᵀ)⁻¹ Σ w_i g_i g_iᵀ p_i          (one 2×2 solve)
+//! window   (2n+1)² pixels around the current q, sampled bilinearly at q's sub-pixel phase
+//!          (OpenCV's getRectSubPix, border replicated), gradients by central differences
+//! weights  w_i = exp(−(dx² + dy²)/n²)                   (OpenCV's mask; n the half-width)
+//! iterate  until the step is below `epsilon` or `max_iterations` steps; a result further
+//!          than n from the start (in u or v) falls back to the start, as in OpenCV
+//! quality  residuals r_i = g_iᵀ (p_i − q) at the final q:
+//!          s² = Σ w_i r_i² / (Σ w_i − 2),  Cov(q) = s² (Σ w_i g_i g_iᵀ)⁻¹,
+//!          sigma_px = √λ_max(Cov(q))
+//! ```
+
+use nalgebra::{Matrix2, Vector2};
+
+use super::plane::Plane;
+
+/// Stopping rule of the iteration (OpenCV's `TermCriteria(EPS + MAX_ITER, 30, 1e-3)` by
+/// default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Termination {
+    /// Largest number of steps.
+    pub max_iterations: usize,
+    /// The iteration stops when a step is shorter than this (pixels).
+    pub epsilon: f64,
+}
+
+/// A refined corner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Refined {
+    /// Position `[u, v]`.
+    pub uv: Vector2<f64>,
+    /// Estimated standard deviation of the position (pixels), see the module documentation.
+    pub sigma_px: f64,
+}
+
+/// The normal equations of one window: `A = Σ w g gᵀ`, `b = Σ w g gᵀ p` (p relative to the
+/// window centre), with the gradients and offsets kept for the residuals.
+struct Normal {
+    a: Matrix2<f64>,
+    b: Vector2<f64>,
+}
+
+/// Refines `start` with a `(2·half_width + 1)²` window (see the [module documentation](self)).
+pub(super) fn refine(
+    image: &Plane,
+    start: Vector2<f64>,
+    half_width: usize,
+    termination: Termination,
+) -> Refined {
+    let n = half_width as i64;
+    let side = 2 * half_width + 1;
+    let weights: Vec<f64> = (-n..=n)
+        .map(|i| (-((i * i) as f64) / ((n * n) as f64)).exp())
+        .collect();
+    let mut patch = vec![0.0_f64; (side + 2) * (side + 2)];
+    let mut q = start;
+    for _ in 0..termination.max_iterations {
+        sample_patch(image, q, half_width, &mut patch);
+        let normal = normal_equations(&patch, side, &weights, None);
+        let det = normal.a.determinant();
+        if det.abs() <= f64::EPSILON * f64::EPSILON {
+            break;
+        }
+        let Some(inv) = normal.a.try_inverse() else {
+            break;
+        };
+        let next = q + inv * normal.b;
+        let step = (next - q).norm();
+        q = next;
+        if q.x < 0.0 || q.y < 0.0 || q.x >= image.w as f64 || q.y >= image.h as f64 {
+            break;
+        }
+        if step <= termination.epsilon {
+            break;
+        }
+    }
+    if (q.x - start.x).abs() > half_width as f64 || (q.y - start.y).abs() > half_width as f64 {
+        q = start;
+    }
+    sample_patch(image, q, half_width, &mut patch);
+    let mut residual = 0.0;
+    let normal = normal_equations(&patch, side, &weights, Some(&mut residual));
+    let total_weight: f64 = weights
+        .iter()
+        .map(|a| weights.iter().map(|b| a * b).sum::<f64>())
+        .sum();
+    let s2 = residual / (total_weight - 2.0);
+    let sigma_px = match normal.a.try_inverse() {
+        Some(inv) => {
+            let cov = inv * s2;
+            let eig = cov.symmetric_eigen().eigenvalues;
+            eig.max().max(0.0).sqrt()
+        }
+        None => f64::INFINITY,
+    };
+    Refined { uv: q, sigma_px }
+}
+
+/// Fills `patch` ((side + 2)² samples) with the bilinear samples of `image` at
+/// `q + (i − n − 1, j − n − 1)`, the border replicated.
+fn sample_patch(image: &Plane, q: Vector2<f64>, half_width: usize, patch: &mut [f64]) {
+    let n1 = half_width as i64 + 1;
+    let stride = 2 * half_width + 3;
+    let (fx, fy) = (q.x.floor(), q.y.floor());
+    let (a, b) = (q.x - fx, q.y - fy);
+    let (x0, y0) = (fx as i64 - n1, fy as i64 - n1);
+    let inside = x0 >= 0
+        && y0 >= 0
+        && x0 + (stride as i64) < image.w as i64
+        && y0 + (stride as i64) < image.h as i64;
+    for j in 0..stride {
+        for i in 0..stride {
+            let (x, y) = (x0 + i as i64, y0 + j as i64);
+            let v = if inside {
+                let (xu, yu) = (x as usize, y as usize);
+                let p00 = f64::from(image.at(xu, yu));
+                let p10 = f64::from(image.at(xu + 1, yu));
+                let p01 = f64::from(image.at(xu, yu + 1));
+                let p11 = f64::from(image.at(xu + 1, yu + 1));
+                (p00 * (1.0 - a) + p10 * a) * (1.0 - b) + (p01 * (1.0 - a) + p11 * a) * b
+            } else {
+                (image.clamped(x, y) * (1.0 - a) + image.clamped(x + 1, y) * a) * (1.0 - b)
+                    + (image.clamped(x, y + 1) * (1.0 - a) + image.clamped(x + 1, y + 1) * a) * b
+            };
+            patch[j * stride + i] = v;
+        }
+    }
+}
+
+/// The window's normal equations; with `residual`, also `Σ w (gᵀ(p − q))²` at the window
+/// centre `q` (offsets relative to the centre).
+fn normal_equations(
+    patch: &[f64],
+    side: usize,
+    weights: &[f64],
+    residual: Option<&mut f64>,
+) -> Normal {
+    let stride = side + 2;
+    let n = (side / 2) as f64;
+    let (mut a, mut b) = (Matrix2::zeros(), Vector2::zeros());
+    let mut sum_r2 = 0.0;
+    let want_residual = residual.is_some();
+    for j in 0..side {
+        let py = j as f64 - n;
+        let row = (j + 1) * stride;
+        for i in 0..side {
+            let m = weights[i] * weights[j];
+            let c = row + i + 1;
+            let gx = patch[c + 1] - patch[c - 1];
+            let gy = patch[c + stride] - patch[c - stride];
+            let px = i as f64 - n;
+            let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
+            a[(0, 0)] += gxx;
+            a[(0, 1)] += gxy;
+            a[(1, 1)] += gyy;
+            b.x += gxx * px + gxy * py;
+            b.y += gxy * px + gyy * py;
+            if want_residual {
+                let r = gx * px + gy * py;
+                sum_r2 += m * r * r;
+            }
+        }
+    }
+    a[(1, 0)] = a[(0, 1)];
+    if let Some(out) = residual {
+        *out = sum_r2;
+    }
+    Normal { a, b }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A blurred, axis-aligned X-junction at `(cx, cy)` with optional noise.
+    fn corner(cx: f64, cy: f64) -> Plane {
+        let (w, h) = (40, 40);
+        let mut data = vec![0.0_f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (a, b) = (x as f64 - cx, y as f64 - cy);
+                // The blurred step is erf-like; tanh is a fine stand-in and is centrally
+                // symmetric about the corner, so the refinement's fixed point is exact.
+                let s = (0.6 * a).tanh() * (0.6 * b).tanh();
+                data[y * w + x] = (128.0 + 100.0 * s) as f32;
+            }
+        }
+        Plane::new(w, h, data)
+    }
+
+    #[test]
+    fn refinement_recovers_the_corner_from_a_pixel_away() {
+        let term = Termination {
+            max_iterations: 30,
+            epsilon: 1e-4,
+        };
+        for (cx, cy) in [(19.3, 20.6), (20.0, 20.0), (18.75, 21.1)] {
+            let r = refine(&corner(cx, cy), Vector2::new(cx + 1.0, cy - 0.8), 5, term);
+            let err = (r.uv - Vector2::new(cx, cy)).norm();
+            // The fixed point is exact for a centrally symmetric corner but for the bilinear
+            // resampling of the window (as in OpenCV), worth about 0.01 px at these edges.
+            assert!(err < 0.02, "({cx}, {cy}): error {err}");
+            // A smooth (tanh) corner is not the sharp junction the residuals assume, so the
+            // quality figure is a few tenths of a pixel, not zero.
+            assert!(r.sigma_px.is_finite() && r.sigma_px > 0.0 && r.sigma_px < 1.0);
+        }
+    }
+
+    #[test]
+    fn a_flat_window_stays_at_the_start_with_an_infinite_sigma() {
+        let flat = Plane::new(30, 30, vec![50.0; 900]);
+        let term = Termination {
+            max_iterations: 30,
+            epsilon: 1e-3,
+        };
+        let r = refine(&flat, Vector2::new(15.2, 14.7), 5, term);
+        assert_eq!(r.uv, Vector2::new(15.2, 14.7));
+        assert!(r.sigma_px.is_infinite());
+    }
+}
