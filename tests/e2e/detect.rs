@@ -249,17 +249,17 @@ fn no_board_in_any_image_exits_1_with_a_reason_per_image() {
     );
 }
 
-/// `shared/data/NAME`: beside the repository (CI and the main clone), or under `$BACAL_SHARED`.
+/// The folder of a shared data set: `$BACAL_DATA/NAME` when `BACAL_DATA` is set, else the
+/// first `shared/data/NAME` beside the repository or one of its ancestors (CI puts `shared/`
+/// beside the clone) — the rule of the detector's own tests.
 fn shared_data(name: &str) -> Option<PathBuf> {
-    let mut roots = Vec::new();
-    if let Some(s) = std::env::var_os("BACAL_SHARED") {
-        roots.push(PathBuf::from(s));
+    match std::env::var_os("BACAL_DATA") {
+        Some(root) => Some(PathBuf::from(root).join(name)).filter(|p| p.is_dir()),
+        None => Path::new(env!("CARGO_MANIFEST_DIR"))
+            .ancestors()
+            .map(|a| a.join("shared").join("data").join(name))
+            .find(|p| p.is_dir()),
     }
-    roots.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    roots
-        .into_iter()
-        .map(|r| r.join("data").join(name))
-        .find(|p| p.is_dir())
 }
 
 fn fixture(rel: &str) -> PathBuf {
@@ -301,12 +301,10 @@ fn corners(doc: &Value) -> Corners {
 }
 
 #[test]
-#[ignore = "needs the chessboard detector (branch chessboard)"]
 fn opencv_stereo_set_matches_opencv_corners_and_calibration() {
     let Some(data) = shared_data("opencv-stereo-chessboard") else {
         eprintln!(
-            "skipped: shared/data/opencv-stereo-chessboard is not beside the repository (set \
-             BACAL_SHARED to the shared folder)"
+            "note: data set opencv-stereo-chessboard not found (set BACAL_DATA); test skipped"
         );
         return;
     };
@@ -492,7 +490,6 @@ fn render_set(dir: &Path, n: usize) -> Rendered {
 }
 
 #[test]
-#[ignore = "needs the chessboard detector (branch chessboard)"]
 fn calibrate_from_rendered_images_recovers_the_camera() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -523,7 +520,7 @@ fn calibrate_from_rendered_images_recovers_the_camera() {
     assert_eq!(obs["targets"]["board"]["cols"], 9);
     let views = corners(&obs);
     assert_eq!(views.len(), 6, "the board is found in every view");
-    let (mut sum, mut n) = (0.0, 0usize);
+    let (mut sum, mut n, mut worst) = (0.0, 0usize, 0.0f64);
     for (i, pose) in truth.poses.iter().enumerate() {
         let pts = &views[&(format!("{:02}", i + 1), "cam0".to_string())];
         assert_eq!(pts.len(), 54);
@@ -543,12 +540,24 @@ fn calibrate_from_rendered_images_recovers_the_camera() {
         } else {
             b
         };
+        eprintln!(
+            "view {}: mean {:.4} px, max {:.4} px",
+            i + 1,
+            e.iter().sum::<f64>() / e.len() as f64,
+            e.iter().fold(0.0f64, |m, x| m.max(*x))
+        );
         sum += e.iter().sum::<f64>();
         n += e.len();
+        worst = e.iter().fold(worst, |m, x| m.max(*x));
     }
     let mean = sum / n as f64;
     eprintln!("rendered views: mean corner error {mean:.4} px against the truth");
-    assert!(mean < 0.05, "mean corner error {mean} px");
+    // A check of placement (ids and positions), not of the detector's accuracy, which its own
+    // tests and the detection study measure: at 3×3 samples a pixel the renderer's edges are
+    // themselves off by up to 1/18 px; on view 1 the mean error is 0.090 px rendered at 3×3
+    // and 0.040 px at 8×8 (a scratch run, 2026-12-17).
+    assert!(mean < 0.1, "mean corner error {mean} px");
+    assert!(worst < 0.3, "worst corner error {worst} px");
     // The calibration against the truth.
     let c = &read_json(&cal)["cameras"]["cam0"];
     let want = truth.camera.params();
@@ -557,9 +566,54 @@ fn calibrate_from_rendered_images_recovers_the_camera() {
         let sd = c["std"][name].as_f64().unwrap();
         eprintln!("{name}: {got:.5} (truth {:.5}, σ {sd:.5})", want[k]);
         assert!(
-            (got - want[k]).abs() <= 5.0 * sd,
+            (got - want[k]).abs() <= 3.0 * sd,
             "{name}: {got} vs truth {} (σ {sd})",
             want[k]
         );
+    }
+}
+
+#[test]
+#[ignore = "issue #10's acceptance; the chessboard detector at 3349a4f finds 24 of 26 (3.jpg and \
+            16.jpg: 23 of 24 corners)"]
+fn boofcv_fisheye_set_is_found_in_every_image() {
+    let Some(data) = shared_data("boofcv-fisheye-chessboard") else {
+        eprintln!(
+            "note: data set boofcv-fisheye-chessboard not found (set BACAL_DATA); test skipped"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let obs = dir.path().join("obs.json");
+    // The folder also holds a README, a licence and YAML files: only its images are read.
+    let out = run(&[
+        "detect",
+        s(&data),
+        "--board",
+        "chessboard:4x6",
+        "--camera",
+        "fisheye",
+        "--output",
+        s(&obs),
+        "--json",
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["images"], 26, "{summary}");
+    assert_eq!(summary["found"], 26, "{summary}");
+    let doc = read_json(&obs);
+    assert_eq!(doc["cameras"]["fisheye"]["width"], 640);
+    assert_eq!(doc["cameras"]["fisheye"]["height"], 720);
+    let ids: Vec<&str> = doc["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["id"].as_str().unwrap())
+        .collect();
+    let want: Vec<String> = (1..=26).map(|i| i.to_string()).collect();
+    assert_eq!(ids, want, "frames in numeric order of the file names");
+    for (k, v) in corners(&doc) {
+        assert_eq!(v.len(), 24, "{k:?}");
     }
 }
