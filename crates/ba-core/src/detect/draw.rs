@@ -3,7 +3,7 @@
 //! A found board: every point a green cross (id 0 a larger red one), consecutive ids of one
 //! row joined by yellow lines (so the numbering's direction shows), and each id written beside
 //! its point in cyan. No board: the image framed in red. Sizes grow with the image (one step
-//! per 480 px of its shorter side).
+//! per 240 px of its shorter side).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -50,7 +50,7 @@ pub fn draw_detections(
         let g = image.get_pixel(u, v)[0].round().clamp(0.0, 255.0) as u8;
         Rgb([g, g, g])
     });
-    let scale = (w.min(h) / 480).max(1) as i64;
+    let scale = (w.min(h) / 240).max(1) as i64;
     let Some(points) = points else {
         let t = 3 * scale;
         for v in 0..i64::from(h) {

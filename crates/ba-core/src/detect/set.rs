@@ -620,7 +620,8 @@ fn image_field(path: &Path, base: Option<&Path>) -> String {
         .replace('\\', "/")
 }
 
-/// `target` relative to the folder `base` (both made absolute and canonical first).
+/// `target` relative to the folder `base` (both made absolute and canonical first); the
+/// absolute path when the two share no folder but the root.
 pub fn relative_path(base: &Path, target: &Path) -> Option<PathBuf> {
     let base = std::fs::canonicalize(if base.as_os_str().is_empty() {
         Path::new(".")
@@ -632,7 +633,11 @@ pub fn relative_path(base: &Path, target: &Path) -> Option<PathBuf> {
     let b: Vec<Component> = base.components().collect();
     let t: Vec<Component> = target.components().collect();
     let common = b.iter().zip(&t).take_while(|(x, y)| x == y).count();
-    if common == 0 {
+    // Sharing only the root (or the drive), the absolute path is the clearer one.
+    let rooted = t[..common]
+        .iter()
+        .all(|c| matches!(c, Component::RootDir | Component::Prefix(_)));
+    if rooted {
         return Some(target);
     }
     let mut rel = PathBuf::new();
