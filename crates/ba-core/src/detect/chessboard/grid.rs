@@ -23,6 +23,7 @@ use nalgebra::Vector2;
 
 use super::junction::Junction;
 use super::plane::Plane;
+use super::saddle::Peak;
 
 /// Half-angle (radians) of the cone around a seed's line in which its neighbours are sought.
 const SEED_CONE: f64 = 0.35;
@@ -375,6 +376,92 @@ impl Grower<'_> {
             h: h?,
         })
     }
+}
+
+/// Fills the empty cells of an `ni × nj` array of corners (row-major, `i + j·ni`) from the
+/// saddle `peaks`: a cell with at least two filled neighbours (along a row or column) takes
+/// the strongest peak within [`SEARCH_RADIUS`] × the local spacing of the mean of its
+/// neighbours' predictions whose polarity is opposite to the neighbours'. Such holes are
+/// corners the X-junction test missed (a highlight or a sharpening halo across an edge);
+/// `None` when a hole cannot be filled.
+pub(super) fn fill_holes(
+    cells: &mut [Option<Vector2<f64>>],
+    ni: usize,
+    nj: usize,
+    peaks: &[Peak],
+    blurred: &Plane,
+) -> Option<Vec<Vector2<f64>>> {
+    let at = |cells: &[Option<Vector2<f64>>], i: i64, j: i64| -> Option<Vector2<f64>> {
+        (i >= 0 && j >= 0 && (i as usize) < ni && (j as usize) < nj)
+            .then(|| cells[i as usize + j as usize * ni])
+            .flatten()
+    };
+    loop {
+        let holes: Vec<usize> = (0..ni * nj).filter(|&k| cells[k].is_none()).collect();
+        if holes.is_empty() {
+            break;
+        }
+        let mut filled = 0;
+        for k in holes {
+            let (i, j) = ((k % ni) as i64, (k / ni) as i64);
+            // Predictions from neighbour pairs along rows and columns, and parallelograms.
+            let (mut sum, mut count, mut spacing) = (Vector2::zeros(), 0.0, f64::INFINITY);
+            let (mut g, mut h) = (None, None);
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                if let (Some(x1), Some(x2)) =
+                    (at(cells, i + di, j + dj), at(cells, i + 2 * di, j + 2 * dj))
+                {
+                    sum += 2.0 * x1 - x2;
+                    count += 1.0;
+                    spacing = spacing.min((x1 - x2).norm());
+                }
+            }
+            for (di, dj) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                if let (Some(xa), Some(xb), Some(xd)) = (
+                    at(cells, i + di, j),
+                    at(cells, i, j + dj),
+                    at(cells, i + di, j + dj),
+                ) {
+                    sum += xa + xb - xd;
+                    count += 1.0;
+                    spacing = spacing.min((xa - xd).norm()).min((xb - xd).norm());
+                    g.get_or_insert((xb - xd) * (-di) as f64);
+                    h.get_or_insert((xa - xd) * (-dj) as f64);
+                }
+            }
+            let (Some(g), Some(h)) = (g, h) else { continue };
+            if count < 2.0 {
+                continue;
+            }
+            let pred = sum / count;
+            let rho = polarity_radius(g.norm().min(h.norm()));
+            // The neighbours' polarity, negated.
+            let mut expected = 0.0;
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                if let Some(q) = at(cells, i + di, j + dj) {
+                    expected -= polarity(blurred, q, g, h, rho).unwrap_or(0.0).signum();
+                }
+            }
+            let radius = SEARCH_RADIUS * spacing;
+            let best = peaks
+                .iter()
+                .filter(|p| {
+                    let uv = Vector2::new(p.uv[0], p.uv[1]);
+                    (uv - pred).norm() <= radius
+                        && polarity(blurred, uv, g, h, rho)
+                            .is_some_and(|v| v.signum() == expected.signum() && expected != 0.0)
+                })
+                .max_by(|a, b| a.response.total_cmp(&b.response));
+            if let Some(p) = best {
+                cells[k] = Some(Vector2::new(p.uv[0], p.uv[1]));
+                filled += 1;
+            }
+        }
+        if filled == 0 {
+            return None;
+        }
+    }
+    cells.iter().copied().collect()
 }
 
 /// The radius of the polarity samples for a local spacing (pixels).

@@ -162,13 +162,18 @@ pub fn find_chessboard(
             }
             let (i0, i1, j0, j1) = grid.bounds();
             let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
-            let complete = grid.cells.len() == ni * nj;
             let sized = (ni, nj) == (cols, rows) || (ni, nj) == (rows, cols);
-            if complete && sized {
-                let mut positions = vec![Vector2::zeros(); ni * nj];
+            let missing = ni * nj - grid.cells.len();
+            let positions = if sized && missing <= max_holes(cols * rows) {
+                let mut cells = vec![None; ni * nj];
                 for (&(i, j), &k) in &grid.cells {
-                    positions[(i - i0) as usize + (j - j0) as usize * ni] = junctions[k].uv;
+                    cells[(i - i0) as usize + (j - j0) as usize * ni] = Some(junctions[k].uv);
                 }
+                grid::fill_holes(&mut cells, ni, nj, &peaks[..classified], &blurred)
+            } else {
+                None
+            };
+            if let Some(positions) = positions {
                 return finish(&plane, &blurred, &positions, ni, nj, cols, rows, options).map_err(
                     |reason| NotFound::Rejected {
                         target: target.clone(),
@@ -205,6 +210,12 @@ pub fn find_chessboard(
             junctions.len()
         ))),
     }
+}
+
+/// At most this many corners of a grid of the right size may be missing from the grown grid
+/// and be filled from the saddle peaks (see [`grid::fill_holes`]): 1 in 12, at least 1.
+fn max_holes(corners: usize) -> usize {
+    (corners / 12).max(1)
 }
 
 /// The numbers of strongest peaks examined in turn: about 8 per board corner first, then

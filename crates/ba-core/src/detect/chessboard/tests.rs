@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
+
 use super::*;
 
 /// The folder of a shared data set: `$BACAL_DATA/NAME` when `BACAL_DATA` is set, else the
@@ -85,25 +87,70 @@ fn opencv_stereo_sample_is_found_in_all_26_images_at_opencv_accuracy_and_numberi
     let views = fixture_views(&fixture("opencv-stereo/observations.json"));
     assert_eq!(views.len(), 26);
     let options = ChessboardOptions::default();
-    let (mut sum, mut count, mut worst) = (0.0, 0usize, 0.0_f64);
-    for (image, _camera, _frame, reference) in &views {
-        let found = find_chessboard(&load(&dir.join(image)), 9, 6, &options)
-            .unwrap_or_else(|e| panic!("{image}: {e}"));
-        // Same ids as OpenCV in every view (hence the same in both cameras of each frame): a
-        // wrong numbering would put corners whole squares (≥ 20 px) away and fail the max.
-        let d = distances(&found, reference);
-        let image_worst = d.iter().copied().fold(0.0, f64::max);
-        sum += d.iter().sum::<f64>();
-        count += d.len();
-        worst = worst.max(image_worst);
-        assert!(
-            found
-                .iter()
-                .all(|p| p.sigma_px.is_finite() && p.sigma_px > 0.0)
-        );
-    }
+    // Images in parallel: the test runs in a debug build.
+    let per_image: Vec<Vec<f64>> = views
+        .par_iter()
+        .map(|(image, _camera, _frame, reference)| {
+            let found = find_chessboard(&load(&dir.join(image)), 9, 6, &options)
+                .unwrap_or_else(|e| panic!("{image}: {e}"));
+            assert!(
+                found
+                    .iter()
+                    .all(|p| p.sigma_px.is_finite() && p.sigma_px > 0.0)
+            );
+            // Same ids as OpenCV in every view (hence the same in both cameras of each
+            // frame): a wrong numbering would put corners whole squares (≥ 20 px) away and
+            // fail the max below.
+            distances(&found, reference)
+        })
+        .collect();
+    let all: Vec<f64> = per_image.concat();
+    let (sum, count) = (all.iter().sum::<f64>(), all.len());
+    let worst = all.iter().copied().fold(0.0, f64::max);
     let mean = sum / count as f64;
     eprintln!("opencv stereo: {count} corners, mean {mean:.4} px, max {worst:.4} px from OpenCV");
     assert!(mean <= 0.05, "mean distance {mean:.4} px");
     assert!(worst <= 0.3, "worst corner {worst:.3} px from OpenCV's");
+}
+
+#[test]
+fn boofcv_fisheye_set_is_found_in_all_26_images_numbered_by_the_rule_near_opencv() {
+    let Some(dir) = data_dir("boofcv-fisheye-chessboard") else {
+        return;
+    };
+    let views = fixture_views(&fixture("boofcv-fisheye/observations.json"));
+    assert_eq!(views.len(), 26);
+    let options = ChessboardOptions::default();
+    let (cols, rows) = (4, 6);
+    let per_image: Vec<Vec<f64>> = views
+        .par_iter()
+        .map(|(image, _camera, _frame, reference)| {
+            let found = find_chessboard(&load(&dir.join(image)), cols, rows, &options)
+                .unwrap_or_else(|e| panic!("{image}: {e}"));
+            // OpenCV's own numbering flips between views (cols + rows is even); bring it to
+            // the rule of `numbering` (diagonal corner 0 → corner (3, 3) points right) and
+            // compare id by id: the rule is then checked view by view, independently of the
+            // detector, and a wrong turn would put corners whole squares away.
+            let n = reference.len();
+            let k = cols.min(rows) - 1;
+            let reference: Vec<[f64; 2]> = if reference[k * cols + k][0] > reference[0][0] {
+                reference.clone()
+            } else {
+                (0..n).map(|id| reference[n - 1 - id]).collect()
+            };
+            let d = distances(&found, &reference);
+            let image_worst = d.iter().copied().fold(0.0, f64::max);
+            assert!(
+                image_worst < 1.0,
+                "{image}: worst corner {image_worst:.3} px from OpenCV's"
+            );
+            d
+        })
+        .collect();
+    let all: Vec<f64> = per_image.concat();
+    let (sum, count) = (all.iter().sum::<f64>(), all.len());
+    let worst = all.iter().copied().fold(0.0, f64::max);
+    let mean = sum / count as f64;
+    eprintln!("boofcv fisheye: {count} corners, mean {mean:.4} px, max {worst:.4} px from OpenCV");
+    assert!(mean <= 0.1, "mean distance {mean:.4} px");
 }
