@@ -574,8 +574,6 @@ fn calibrate_from_rendered_images_recovers_the_camera() {
 }
 
 #[test]
-#[ignore = "issue #10's acceptance; the chessboard detector at 3349a4f finds 24 of 26 (3.jpg and \
-            16.jpg: 23 of 24 corners)"]
 fn boofcv_fisheye_set_is_found_in_every_image() {
     let Some(data) = shared_data("boofcv-fisheye-chessboard") else {
         eprintln!(
