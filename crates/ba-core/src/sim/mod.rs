@@ -11,6 +11,7 @@
 //! Conventions: see [`crate::conventions`].
 
 mod chessboard;
+pub mod render;
 mod sfm;
 mod thesis_two_plane;
 mod vehicle;

@@ -21,7 +21,6 @@ pub mod new_camera;
 pub mod points;
 pub mod remap;
 
-#[cfg(any(test, feature = "testing"))]
 pub mod render;
 
 pub use new_camera::{NewCamera, PixelRect, optimal_new_camera, pinhole_part};

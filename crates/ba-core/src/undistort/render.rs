@@ -1,180 +1,21 @@
-//! Test support (feature `testing`): a renderer of chessboard images through any camera
-//! model, a sub-pixel corner locator and a line fit, to check undistortion on images.
+//! Checking undistortion on images: the chessboard renderer (now [`crate::sim::render`],
+//! re-exported here), a sub-pixel corner locator and a line fit.
 //!
 //! ```text
-//! render:  board coordinates at the pixel corners (u ± ½, v ± ½) from the camera's inverse and
-//!          the board plane; inside a pixel they are interpolated bilinearly (the map is smooth
-//!          at the scale of a pixel) and the square colour is averaged over n × n sub-samples;
-//!          then blurred by a Gaussian point-spread function (σ = 1 px) as a lens would
 //! corner:  an X-junction of straight edges is centrally symmetric about the corner, and so
 //!          is its blur:  q = argmin Σ_d w_d (I(q + d) − I(q − d))²  over window offsets d,
 //!          I the Gaussian-blurred (σ = 1 px) image, interpolated bicubically (Gauss–Newton)
 //! line:    total least squares; residual = distance of each point to the line
 //! ```
-//! Board corner `r·cols + c` (inner corners) is at `(c·s, r·s, 0)` as in
-//! [`crate::io::observations`]; square `(i, j)` (`i` along x from −1) is dark when `i + j` is
-//! even, so the squares around the origin corner alternate as on a real board. A white margin
-//! of one square surrounds the board; everything else is mid-grey.
+//! The board's layout is documented in [`crate::sim::render::target`].
 
-use image::{ImageBuffer, Luma};
-use nalgebra::{Matrix2, Vector2, Vector3};
-use rayon::prelude::*;
+use nalgebra::{Matrix2, Vector2};
 
-use crate::camera::Camera;
-use crate::geometry::Pose;
+pub use crate::sim::render::{Board, Gray16, gaussian_blur, render_chessboard};
 
-/// A 16-bit grey image.
-pub type Gray16 = ImageBuffer<Luma<u16>, Vec<u16>>;
-
-/// Grey levels of the renderer.
-const DARK: f64 = 4000.0;
-const LIGHT: f64 = 60000.0;
-const BACKGROUND: f64 = 30000.0;
-/// The optical blur (point-spread function, a Gaussian of this σ in pixels) of the renderer:
-/// real lenses do not image edges sharper than about a pixel, and bilinear resampling of a
-/// sharper edge moves it by up to 0.1 px depending on its sub-pixel phase.
-const PSF_SIGMA: f64 = 1.0;
 /// Gaussian blur of the corner locator: σ and kernel radius (pixels).
 const BLUR_SIGMA: f64 = 1.0;
 const BLUR_RADIUS: i64 = 3;
-
-/// A chessboard: `rows × cols` inner corners `spacing` apart.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Board {
-    /// Inner-corner rows.
-    pub rows: u32,
-    /// Inner-corner columns.
-    pub cols: u32,
-    /// Corner spacing (length units).
-    pub spacing: f64,
-}
-
-impl Board {
-    /// The board-frame coordinates of inner corner `(r, c)`.
-    pub fn corner(&self, r: u32, c: u32) -> Vector3<f64> {
-        Vector3::new(
-            f64::from(c) * self.spacing,
-            f64::from(r) * self.spacing,
-            0.0,
-        )
-    }
-
-    /// The grey level at board coordinates `(x, y)`.
-    fn shade(&self, x: f64, y: f64) -> f64 {
-        let (i, j) = ((x / self.spacing).floor(), (y / self.spacing).floor());
-        let (cols, rows) = (f64::from(self.cols), f64::from(self.rows));
-        // Squares i ∈ [−1, cols − 1], j ∈ [−1, rows − 1]; one more ring is the margin.
-        if i < -2.0 || j < -2.0 || i > cols || j > rows {
-            BACKGROUND
-        } else if i < -1.0 || j < -1.0 || i > cols - 1.0 || j > rows - 1.0 {
-            LIGHT
-        } else if (i + j).rem_euclid(2.0) == 0.0 {
-            DARK
-        } else {
-            LIGHT
-        }
-    }
-}
-
-/// Renders `board` seen by `camera` at `cam_from_board` into a `width × height` image with
-/// `supersample × supersample` samples per pixel; see the [module documentation](self).
-pub fn render_chessboard(
-    camera: &Camera,
-    cam_from_board: &Pose,
-    board: &Board,
-    width: u32,
-    height: u32,
-    supersample: u32,
-) -> Gray16 {
-    let board_from_cam = cam_from_board.inverse();
-    let r = board_from_cam.rotation.to_rotation_matrix().into_inner();
-    let origin = board_from_cam.translation;
-    // Board coordinates where the ray through pixel position (u, v) meets the board plane.
-    let hit = |u: f64, v: f64| -> Option<Vector2<f64>> {
-        let d = r * camera.unproject(&Vector2::new(u, v))?;
-        let lambda = -origin.z / d.z;
-        (lambda.is_finite() && lambda > 0.0).then(|| (origin + d * lambda).xy())
-    };
-    let (w1, h1) = (width as usize + 1, height as usize + 1);
-    let mut corners = vec![None; w1 * h1];
-    corners.par_chunks_mut(w1).enumerate().for_each(|(j, row)| {
-        for (i, dst) in row.iter_mut().enumerate() {
-            *dst = hit(i as f64 - 0.5, j as f64 - 0.5);
-        }
-    });
-    let n = supersample.max(1);
-    let mut image = Gray16::new(width, height);
-    let raw: &mut [u16] = &mut image;
-    raw.par_chunks_mut(width as usize)
-        .enumerate()
-        .for_each(|(j, row)| {
-            for (i, dst) in row.iter_mut().enumerate() {
-                let quad = [
-                    corners[j * w1 + i],
-                    corners[j * w1 + i + 1],
-                    corners[(j + 1) * w1 + i],
-                    corners[(j + 1) * w1 + i + 1],
-                ];
-                let [Some(p00), Some(p10), Some(p01), Some(p11)] = quad else {
-                    *dst = BACKGROUND as u16;
-                    continue;
-                };
-                let mut sum = 0.0;
-                for sj in 0..n {
-                    let b = (f64::from(sj) + 0.5) / f64::from(n);
-                    for si in 0..n {
-                        let a = (f64::from(si) + 0.5) / f64::from(n);
-                        let p = p00 * ((1.0 - a) * (1.0 - b))
-                            + p10 * (a * (1.0 - b))
-                            + p01 * ((1.0 - a) * b)
-                            + p11 * (a * b);
-                        sum += board.shade(p.x, p.y);
-                    }
-                }
-                *dst = (sum / f64::from(n * n)).round() as u16;
-            }
-        });
-    gaussian_blur(&image, PSF_SIGMA)
-}
-
-/// The image convolved with a separable Gaussian of `sigma` pixels (radius ⌈3σ⌉, edges
-/// clamped).
-pub fn gaussian_blur(image: &Gray16, sigma: f64) -> Gray16 {
-    let radius = (3.0 * sigma).ceil() as i64;
-    let kernel: Vec<f64> = (-radius..=radius)
-        .map(|k| (-((k * k) as f64) / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let norm: f64 = kernel.iter().sum();
-    let (w, h) = (i64::from(image.width()), i64::from(image.height()));
-    let src: Vec<f64> = image.as_raw().iter().map(|&v| f64::from(v)).collect();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; src.len()];
-        out.par_chunks_mut(w as usize)
-            .enumerate()
-            .for_each(|(y, row)| {
-                for (x, dst) in row.iter_mut().enumerate() {
-                    let mut acc = 0.0;
-                    for (k, c) in kernel.iter().enumerate() {
-                        let o = k as i64 - radius;
-                        let (xx, yy) = if horizontal {
-                            ((x as i64 + o).clamp(0, w - 1), y as i64)
-                        } else {
-                            (x as i64, (y as i64 + o).clamp(0, h - 1))
-                        };
-                        acc += c * src[(yy * w + xx) as usize];
-                    }
-                    *dst = acc / norm;
-                }
-            });
-        out
-    };
-    let blurred = pass(&pass(&src, true), false);
-    let mut out = Gray16::new(image.width(), image.height());
-    for (dst, v) in out.iter_mut().zip(blurred) {
-        *dst = v.round().clamp(0.0, 65535.0) as u16;
-    }
-    out
-}
 
 /// Locates the chessboard corner near `guess` (within about a pixel) to sub-pixel precision
 /// with a window of `±half_window` pixels; `None` when the window leaves the image or the
@@ -184,6 +25,30 @@ pub fn refine_corner(
     guess: &Vector2<f64>,
     half_window: u32,
 ) -> Option<Vector2<f64>> {
+    refine_symmetric_corner(
+        |x, y| f64::from(image.get_pixel(x, y)[0]),
+        image.width(),
+        image.height(),
+        guess,
+        half_window,
+    )
+    .map(|(q, _)| q)
+}
+
+/// [`refine_corner`] on any grey image given by `pixel(x, y)` (`width × height`): the
+/// X-junction near `guess` and the standard deviation of its position estimated from the fit
+/// (`√(s²·λ_max(H⁻¹))`, `s² = cost/(N − 2)` the residual variance per unit weight, `H` the
+/// Gauss–Newton normal matrix), in pixels.
+pub fn refine_symmetric_corner(
+    pixel: impl Fn(u32, u32) -> f64,
+    width: u32,
+    height: u32,
+    guess: &Vector2<f64>,
+    half_window: u32,
+) -> Option<(Vector2<f64>, f64)> {
+    if !(guess.x.is_finite() && guess.y.is_finite()) {
+        return None;
+    }
     // A blurred patch around the guess (the blur keeps the central symmetry and smooths the
     // objective); patch pixel (i, j) is image pixel (x0 + i, y0 + j).
     let reach = i64::from(half_window) + 2 * BLUR_RADIUS + 4;
@@ -192,16 +57,10 @@ pub fn refine_corner(
         guess.y.round() as i64 - reach,
     );
     let n = (2 * reach + 1) as usize;
-    if x0 < 0
-        || y0 < 0
-        || x0 + n as i64 > i64::from(image.width())
-        || y0 + n as i64 > i64::from(image.height())
-    {
+    if x0 < 0 || y0 < 0 || x0 + n as i64 > i64::from(width) || y0 + n as i64 > i64::from(height) {
         return None;
     }
-    let raw = |i: usize, j: usize| {
-        f64::from(image.get_pixel((x0 + i as i64) as u32, (y0 + j as i64) as u32)[0])
-    };
+    let raw = |i: usize, j: usize| pixel((x0 + i as i64) as u32, (y0 + j as i64) as u32);
     let kernel: Vec<f64> = (-BLUR_RADIUS..=BLUR_RADIUS)
         .map(|k| (-(k * k) as f64 / (2.0 * BLUR_SIGMA * BLUR_SIGMA)).exp())
         .collect();
@@ -298,7 +157,9 @@ pub fn refine_corner(
             }
         }
     }
-    Some(q + origin)
+    let dof = (offsets.len() as f64 - 2.0).max(1.0);
+    let cov_max = h.try_inverse()?.symmetric_eigenvalues().max() * cost / dof;
+    Some((q + origin, cov_max.max(0.0).sqrt()))
 }
 
 /// Catmull–Rom weights of the samples at offsets −1, 0, 1, 2 for the fraction `t ∈ [0, 1)`,
@@ -345,7 +206,9 @@ pub fn line_fit_residuals(points: &[Vector2<f64>]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::UnitQuaternion;
+    use crate::camera::Camera;
+    use crate::geometry::Pose;
+    use nalgebra::{UnitQuaternion, Vector3};
 
     #[test]
     fn corners_of_a_pinhole_render_are_found_to_a_hundredth_of_a_pixel() {
