@@ -156,34 +156,25 @@ fn detect_all(dir: &Path) -> Res<()> {
         let target = target_of(scene.get("target").ok_or("target")?)?;
         let img = to_detector_image(&image::open(dir.join(file))?.to_luma8());
         let start = Instant::now();
-        let (found, raw) = match target {
-            Target::Chessboard(b) => (
-                find_chessboard(
-                    &img,
-                    b.cols as usize,
-                    b.rows as usize,
-                    &ChessboardOptions::default(),
-                ),
-                None,
-            ),
+        let (found, seconds, raw, crate_seconds) = match target {
+            Target::Chessboard(b) => {
+                let options = ChessboardOptions::default();
+                let found = find_chessboard(&img, b.cols as usize, b.rows as usize, &options);
+                (found, start.elapsed().as_secs_f64(), None, None)
+            }
             Target::AprilGrid(g) => {
-                let raw = ba_core::detect::aprilgrid::aprilgrid_crate_tags(&img, &g)
-                    .ok()
-                    .map(|tags| {
-                        tags.iter()
-                            .flat_map(|(tag, c)| {
-                                g.tag_corner_ids(*tag)
-                                    .into_iter()
-                                    .zip(c.iter())
-                                    .map(|(id, uv)| json!([id, uv.x, uv.y]))
-                                    .collect::<Vec<_>>()
-                            })
-                            .collect::<Vec<_>>()
-                    });
-                (find_aprilgrid(&img, &g), raw)
+                let found = find_aprilgrid(&img, &g);
+                let seconds = start.elapsed().as_secs_f64();
+                let crate_start = Instant::now();
+                let raw = crate_raw(&img, &g);
+                (
+                    found,
+                    seconds,
+                    Some(raw),
+                    Some(crate_start.elapsed().as_secs_f64()),
+                )
             }
         };
-        let seconds = start.elapsed().as_secs_f64();
         let points = found.as_ref().map(|pts| {
             pts.iter()
                 .map(|p| json!([p.id, p.uv[0], p.uv[1], p.sigma_px]))
@@ -196,10 +187,42 @@ fn detect_all(dir: &Path) -> Res<()> {
             "reason": found.err().map(|e| e.to_string()),
             "crate_raw": raw,
             "seconds": seconds,
+            "crate_seconds": crate_seconds,
         }));
     }
     println!("{}", serde_json::to_string(&results)?);
     Ok(())
+}
+
+/// The `aprilgrid` crate's corners `[id, u, v]` (Kalibr ids; the crate gives a tag's corners
+/// in Kalibr's order), unrefined.
+fn crate_raw(img: &ba_core::detect::GrayImage, g: &AprilGrid) -> Vec<Value> {
+    let (w, h) = img.dimensions();
+    let bytes = img
+        .as_raw()
+        .iter()
+        .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+        .collect();
+    let Some(gray) = image::GrayImage::from_raw(w, h, bytes) else {
+        return Vec::new();
+    };
+    let params = aprilgrid::detector::DetectorParams {
+        tag_spacing_ratio: g.spacing as f32,
+        ..aprilgrid::detector::DetectorParams::default_params()
+    };
+    let detector =
+        aprilgrid::detector::TagDetector::new(&aprilgrid::TagFamily::T36H11, Some(params));
+    let tags = std::panic::catch_unwind(|| detector.detect(&image::DynamicImage::ImageLuma8(gray)))
+        .unwrap_or_default();
+    let mut out = Vec::new();
+    for (tag, corners) in tags {
+        if (tag as usize) < g.cols * g.rows {
+            for (id, (u, v)) in g.tag_corner_ids(tag as usize).into_iter().zip(corners) {
+                out.push(json!([id, u, v]));
+            }
+        }
+    }
+    out
 }
 
 fn main() -> Res<()> {

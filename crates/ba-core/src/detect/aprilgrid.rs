@@ -1,34 +1,49 @@
 //! AprilGrid detection: Kalibr's grid of AprilTag 36h11 tags.
 //!
 //! ```text
-//! tags:     the `aprilgrid` crate (powei-lin/aprilgrid-rs): saddle points of the Hessian,
-//!           grown into a grid of quads, each quad decoded as a 36h11 tag with a 2-cell border
-//!           (≤ 2 bit errors); gives each tag's id and its four corners
-//! numbering Kalibr's: tag t's corners (lower-left, lower-right, upper-right, upper-left in the
-//!           target frame, x right, y up on the printed sheet) are the points
-//!           b, b + 1, b + 2·cols + 1, b + 2·cols with b = 4·cols·⌊t/cols⌋ + 2·(t mod cols);
-//!           coordinates in [`AprilGrid::point`] (crate::sim::render::target documents the layout)
-//! refine:   every corner is an X-junction (Kalibr's corner squares), refined by our
-//!           centrally-symmetric fit (crate::undistort::render::refine_symmetric_corner) in a
-//!           window of ±⌊0.15·side⌋ px (2 ≤ · ≤ 6), side = the tag's shortest edge in pixels,
-//!           so the window stays inside the symmetric part around the corner; a corner whose
-//!           fit fails or moves by more than 1.5 px keeps the crate's position
+//! threshold  g = 3×3 binomial blur of the image;  dark  ⇔  g < box mean of g over ±R px − 1
+//!            (R = max(7, min(W, H)/16)), robust to uneven lighting
+//! split      erode the dark mask (3×3): the tags' black borders survive, the one-point
+//!            contacts between a tag and Kalibr's corner squares break; label 4-connected
+//!            components; skip specks, huge blobs and components touching the image border
+//! quad       convex hull of a component → its four extreme points (farthest from the centroid,
+//!            farthest from that one, the two farthest from the line between them), each edge
+//!            pushed out by 1.5 px (the erosion and the pixel half-width)
+//! decode     homography from the tag square to the quad; sample g at the 10 × 10 cell centres:
+//!            white = mean at the gaps' middles outside the four edges, dark = mean of the
+//!            border cells, t = (white + dark)/2; ≥ 60 of the 64 border cells darker than t;
+//!            data bit (k − 2)·6 + (7 − j) of cell (j, k) (column j from the left, row k from the
+//!            bottom, 2 ≤ j, k < 8) set when white; the tag is the grid's id within Hamming
+//!            distance 3 (36h11: distance ≥ 11 between codes), best over the 4 rotations
+//! numbering  Kalibr's: tag t's corners (lower-left, lower-right, upper-right, upper-left in the
+//!            target frame, x right, y up on the printed sheet) are the points
+//!            b, b + 1, b + 2·cols + 1, b + 2·cols with b = 4·cols·⌊t/cols⌋ + 2·(t mod cols),
+//!            at [`AprilGrid::point`] (crate::sim::render::target documents the layout)
+//! refine     every tag corner is an X-junction (the corner squares), refined by the
+//!            centrally-symmetric fit of crate::undistort::render::refine_symmetric_corner in a
+//!            window of ±clamp(⌊0.15·side⌋, 2, 6) px (side = the tag's shortest edge), which stays
+//!            inside the symmetric part (the 2-cell border and the corner square); a corner
+//!            whose fit fails or moves more than 2 px from the quad's corner is left out
 //! ```
-//! Tags whose id is outside the grid are ignored. Partial views are normal: every decoded tag
-//! gives its four corners; a view with no tag is [`NotFound::NoTarget`]. Images smaller than
-//! 16 × 16 px are rejected before the crate sees them, and a panic inside the crate is caught
-//! and reported as [`NotFound::NoTarget`].
+//! Partial views are normal: every decoded tag gives its corners; a view with no tag of the
+//! grid is [`NotFound::NoTarget`]. The image is seen from the printed side (a mirrored tag does
+//! not decode). Sizes: images smaller than 16 × 16 px are not searched.
 //!
-//! Evaluation of the crate (v0.8.0) on our renders: see `scripts/README.md` (detection rate
-//! per tilt, corner error with and without our refinement, time per image).
+//! Why not the `aprilgrid` crate (v0.8.0): on our renders it found every tag up to 30° of tilt
+//! but 87 % at 45°, 19 % at 60°, none at 70° or at a blur of σ = 2 px, 62 % through an
+//! equidistant fisheye (0.4 s per 640 × 480 image), and it brings a second faer, nalgebra and
+//! imageproc, and the `image` crate's every codec (rav1e among them). `scripts/README.md` has
+//! the study's table, with the crate's raw corner errors next to ours.
+
+pub mod tag36h11;
 
 use std::collections::BTreeMap;
 
-use image::{DynamicImage, GrayImage as Gray8};
-use nalgebra::Vector2;
+use nalgebra::{SMatrix, SVector, Vector2};
 
 use super::{DetectedPoint, GrayImage, NotFound};
 use crate::undistort::render::refine_symmetric_corner;
+use tag36h11::TAG36H11;
 
 /// An AprilGrid as Kalibr defines it: `cols × rows` tags of side `tag_size`, separated by
 /// gaps of `spacing · tag_size`.
@@ -44,57 +59,21 @@ pub struct AprilGrid {
     pub spacing: f64,
 }
 
-/// Which of Kalibr's tag corners (0 lower-left, 1 lower-right, 2 upper-right, 3 upper-left)
-/// the crate's corner `k` is.
-const CRATE_TO_KALIBR: [usize; 4] = [0, 1, 2, 3];
+/// Largest Hamming distance at which a code is accepted.
+const MAX_HAMMING: u32 = 3;
+/// How far (px) the quad's edges are pushed out after the erosion.
+const GROW_PX: f64 = 1.5;
 
-/// One tag as the crate found it: its id and its corners in Kalibr's order.
-pub type RawTag = (usize, [Vector2<f64>; 4]);
-
-/// The tags the `aprilgrid` crate finds in `image`, unrefined, corners in Kalibr's order
-/// (the crate's raw output, for comparisons).
-pub fn aprilgrid_crate_tags(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<RawTag>, NotFound> {
-    let not_found = |reason: &str| NotFound::NoTarget {
-        target: format!("{}×{} AprilGrid", grid.cols, grid.rows),
-        reason: reason.into(),
-    };
-    let (w, h) = image.dimensions();
-    if w < 16 || h < 16 {
-        return Err(not_found("image smaller than 16×16 px"));
-    }
-    let bytes: Vec<u8> = image
-        .as_raw()
-        .iter()
-        .map(|&v| v.round().clamp(0.0, 255.0) as u8)
-        .collect();
-    let gray = Gray8::from_raw(w, h, bytes).ok_or_else(|| not_found("image buffer size"))?;
-    let dynamic = DynamicImage::ImageLuma8(gray);
-    let params = aprilgrid::detector::DetectorParams {
-        tag_spacing_ratio: grid.spacing as f32,
-        ..aprilgrid::detector::DetectorParams::default_params()
-    };
-    let detected = std::panic::catch_unwind(|| {
-        aprilgrid::detector::TagDetector::new(&aprilgrid::TagFamily::T36H11, Some(params))
-            .detect(&dynamic)
-    })
-    .map_err(|_| not_found("the tag detector failed on this image"))?;
-    let tags = grid.cols * grid.rows;
-    let mut out: BTreeMap<usize, [Vector2<f64>; 4]> = BTreeMap::new();
-    for (id, corners) in detected {
-        let id = id as usize;
-        if id >= tags {
-            continue;
-        }
-        let mut kalibr = [Vector2::zeros(); 4];
-        for (k, (u, v)) in corners.iter().enumerate() {
-            kalibr[CRATE_TO_KALIBR[k]] = Vector2::new(f64::from(*u), f64::from(*v));
-        }
-        out.insert(id, kalibr);
-    }
-    if out.is_empty() {
-        return Err(not_found("no tag of the grid decoded"));
-    }
-    Ok(out.into_iter().collect())
+/// A decoded tag: its id, its corners (lower-left, lower-right, upper-right, upper-left, see
+/// the [module documentation](self)) as the quad gives them, and its code's Hamming distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecodedTag {
+    /// Tag id.
+    pub id: usize,
+    /// Corners in Kalibr's order, unrefined (about a pixel).
+    pub corners: [Vector2<f64>; 4],
+    /// Bits that differ from the id's code.
+    pub hamming: u32,
 }
 
 /// Finds the tags of `grid` in `image`: every tag found gives its four corners, sorted by id
@@ -102,33 +81,392 @@ pub fn aprilgrid_crate_tags(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<R
 ///
 /// Partial views are normal: the ids are known from the tags' codes.
 pub fn find_aprilgrid(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<DetectedPoint>, NotFound> {
-    let tags = aprilgrid_crate_tags(image, grid)?;
+    let tags = find_tags(image, grid)?;
     let (w, h) = image.dimensions();
     let mut points = Vec::with_capacity(4 * tags.len());
-    for (tag, corners) in tags {
+    for tag in tags {
+        let c = tag.corners;
         let side = (0..4)
-            .map(|k| (corners[k] - corners[(k + 1) % 4]).norm())
+            .map(|k| (c[k] - c[(k + 1) % 4]).norm())
             .fold(f64::INFINITY, f64::min);
         let half_window = (0.15 * side).floor().clamp(2.0, 6.0) as u32;
-        for (id, raw) in grid.tag_corner_ids(tag).into_iter().zip(corners) {
-            let refined = refine_symmetric_corner(
-                |x, y| f64::from(image.get_pixel(x, y)[0]),
-                w,
-                h,
-                &raw,
-                half_window,
-            )
-            .filter(|(q, _)| (q - raw).norm() <= 1.5);
-            let (uv, sigma_px) = refined.unwrap_or((raw, 1.0));
-            points.push(DetectedPoint {
-                id,
-                uv: [uv.x, uv.y],
-                sigma_px,
-            });
+        for (id, raw) in grid.tag_corner_ids(tag.id).into_iter().zip(c) {
+            let pixel = |x: u32, y: u32| f64::from(image.get_pixel(x, y)[0]);
+            if let Some((uv, sigma_px)) = refine_symmetric_corner(pixel, w, h, &raw, half_window)
+                .filter(|(q, _)| (q - raw).norm() <= 2.0)
+            {
+                points.push(DetectedPoint {
+                    id,
+                    uv: [uv.x, uv.y],
+                    sigma_px,
+                });
+            }
         }
     }
     points.sort_by_key(|p| p.id);
+    if points.is_empty() {
+        return Err(not_found(grid, "no tag corner could be refined"));
+    }
     Ok(points)
+}
+
+fn not_found(grid: &AprilGrid, reason: &str) -> NotFound {
+    NotFound::NoTarget {
+        target: format!("{}×{} AprilGrid", grid.cols, grid.rows),
+        reason: reason.into(),
+    }
+}
+
+/// The tags of `grid` decoded in `image`, sorted by id, corners unrefined; see the
+/// [module documentation](self).
+pub fn find_tags(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<DecodedTag>, NotFound> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    if w < 16 || h < 16 {
+        return Err(not_found(grid, "image smaller than 16×16 px"));
+    }
+    let g = binomial_blur(image);
+    let dark = erode(&threshold(&g, w, h), w, h);
+    let sample = |p: &Vector2<f64>| bilinear(&g, w, h, p);
+    let mut best: BTreeMap<usize, DecodedTag> = BTreeMap::new();
+    for component in components(&dark, w, h) {
+        let Some(quad) = quad_of(&component) else {
+            continue;
+        };
+        let Some(tag) = decode(&quad, grid, &sample) else {
+            continue;
+        };
+        match best.get(&tag.id) {
+            Some(old) if old.hamming <= tag.hamming => {}
+            _ => {
+                best.insert(tag.id, tag);
+            }
+        }
+    }
+    if best.is_empty() {
+        return Err(not_found(grid, "no tag of the grid decoded"));
+    }
+    Ok(best.into_values().collect())
+}
+
+/// 3×3 binomial blur (edges clamped), row-major.
+fn binomial_blur(image: &GrayImage) -> Vec<f64> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let src = image.as_raw();
+    let at = |x: usize, y: usize| f64::from(src[y * w + x]);
+    let mut rows = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            rows[y * w + x] = 0.25 * at(l, y) + 0.5 * at(x, y) + 0.25 * at(r, y);
+        }
+    }
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        for x in 0..w {
+            out[y * w + x] =
+                0.25 * rows[u * w + x] + 0.5 * rows[y * w + x] + 0.25 * rows[d * w + x];
+        }
+    }
+    out
+}
+
+/// Dark pixels: below the box mean over ±R px (integral image) by more than one grey level.
+fn threshold(g: &[f64], w: usize, h: usize) -> Vec<bool> {
+    let r = (w.min(h) / 16).max(7);
+    let mut integral = vec![0.0; (w + 1) * (h + 1)];
+    for y in 0..h {
+        let mut row = 0.0;
+        for x in 0..w {
+            row += g[y * w + x];
+            integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + row;
+        }
+    }
+    let mut dark = vec![false; w * h];
+    for y in 0..h {
+        let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+        for x in 0..w {
+            let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
+            let sum = integral[y1 * (w + 1) + x1]
+                - integral[y0 * (w + 1) + x1]
+                - integral[y1 * (w + 1) + x0]
+                + integral[y0 * (w + 1) + x0];
+            let mean = sum / ((x1 - x0) * (y1 - y0)) as f64;
+            dark[y * w + x] = g[y * w + x] < mean - 1.0;
+        }
+    }
+    dark
+}
+
+/// 3×3 erosion; the image border is not dark.
+fn erode(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut out = vec![false; w * h];
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            out[y * w + x] = (y - 1..=y + 1).all(|yy| (x - 1..=x + 1).all(|xx| mask[yy * w + xx]));
+        }
+    }
+    out
+}
+
+/// The 4-connected components of `mask` as pixel lists, without specks (< 12 px), blobs of
+/// more than a quarter of the image and components touching the image border.
+fn components(mask: &[bool], w: usize, h: usize) -> Vec<Vec<(usize, usize)>> {
+    let mut seen = vec![false; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if !mask[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        let mut pixels = Vec::new();
+        let mut touches = false;
+        while let Some(k) = stack.pop() {
+            let (x, y) = (k % w, k / w);
+            pixels.push((x, y));
+            touches |= x <= 1 || y <= 1 || x + 2 >= w || y + 2 >= h;
+            let mut visit = |n: usize| {
+                if mask[n] && !seen[n] {
+                    seen[n] = true;
+                    stack.push(n);
+                }
+            };
+            if x > 0 {
+                visit(k - 1);
+            }
+            if x + 1 < w {
+                visit(k + 1);
+            }
+            if y > 0 {
+                visit(k - w);
+            }
+            if y + 1 < h {
+                visit(k + w);
+            }
+        }
+        if !touches && pixels.len() >= 12 && pixels.len() <= w * h / 4 {
+            out.push(pixels);
+        }
+    }
+    out
+}
+
+fn cross(o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    (a - o).perp(&(b - o))
+}
+
+/// Convex hull (Andrew's monotone chain), counter-clockwise in (u, v).
+fn convex_hull(pixels: &[(usize, usize)]) -> Vec<Vector2<f64>> {
+    let mut pts: Vec<Vector2<f64>> = pixels
+        .iter()
+        .map(|&(x, y)| Vector2::new(x as f64, y as f64))
+        .collect();
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for p in iter {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+fn shoelace(poly: &[Vector2<f64>]) -> f64 {
+    (0..poly.len())
+        .map(|i| poly[i].perp(&poly[(i + 1) % poly.len()]))
+        .sum::<f64>()
+        / 2.0
+}
+
+/// The component's quadrilateral, ordered with a negative signed area in (u, v) (the order
+/// lower-left, lower-right, upper-right, upper-left of a tag seen from its printed side, up
+/// to a rotation), edges pushed out by [`GROW_PX`].
+fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
+    let hull = convex_hull(pixels);
+    if hull.len() < 4 {
+        return None;
+    }
+    let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
+    let far = |from: &Vector2<f64>| {
+        hull.iter()
+            .copied()
+            .max_by(|a, b| (a - from).norm().total_cmp(&(b - from).norm()))
+    };
+    let c0 = far(&centroid)?;
+    let c2 = far(&c0)?;
+    let side = |p: &Vector2<f64>| cross(&c0, &c2, p);
+    let c1 = hull
+        .iter()
+        .copied()
+        .max_by(|a, b| side(a).total_cmp(&side(b)))?;
+    let c3 = hull
+        .iter()
+        .copied()
+        .min_by(|a, b| side(a).total_cmp(&side(b)))?;
+    if side(&c1) <= 0.0 || side(&c3) >= 0.0 {
+        return None;
+    }
+    let mut quad = [c0, c1, c2, c3];
+    let area = shoelace(&quad);
+    // A tag is a quadrilateral: its hull is nearly all quad; its sides are at least 4 px.
+    if area.abs() < 0.85 * shoelace(&hull).abs() {
+        return None;
+    }
+    if area > 0.0 {
+        quad.reverse();
+    }
+    if (0..4).any(|k| (quad[k] - quad[(k + 1) % 4]).norm() < 4.0) {
+        return None;
+    }
+    // Push each edge out (away from the inside) by GROW_PX and intersect neighbours.
+    let inside = quad.iter().sum::<Vector2<f64>>() / 4.0;
+    let lines: Vec<(Vector2<f64>, Vector2<f64>)> = (0..4)
+        .map(|k| {
+            let (a, b) = (quad[k], quad[(k + 1) % 4]);
+            let d = (b - a).normalize();
+            let mut n = Vector2::new(-d.y, d.x);
+            if n.dot(&(a - inside)) < 0.0 {
+                n = -n;
+            }
+            (a + n * GROW_PX, d)
+        })
+        .collect();
+    let mut grown = quad;
+    for k in 0..4 {
+        let (p, d) = lines[(k + 3) % 4];
+        let (q, e) = lines[k];
+        let det = d.perp(&e);
+        if det.abs() < 1e-9 {
+            return None;
+        }
+        let t = (q - p).perp(&e) / det;
+        grown[k] = p + d * t;
+    }
+    Some(grown)
+}
+
+/// The homography taking the unit square's (0,0), (1,0), (1,1), (0,1) to `quad`.
+fn homography(quad: &[Vector2<f64>; 4]) -> Option<SMatrix<f64, 3, 3>> {
+    let src = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)];
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for (k, ((x, y), p)) in src.iter().zip(quad).enumerate() {
+        let (u, v) = (p.x, p.y);
+        let r = 2 * k;
+        a.row_mut(r)
+            .copy_from_slice(&[*x, *y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]);
+        a.row_mut(r + 1)
+            .copy_from_slice(&[0.0, 0.0, 0.0, *x, *y, 1.0, -v * x, -v * y]);
+        b[r] = u;
+        b[r + 1] = v;
+    }
+    let hvec = a.lu().solve(&b)?;
+    Some(SMatrix::<f64, 3, 3>::new(
+        hvec[0], hvec[1], hvec[2], hvec[3], hvec[4], hvec[5], hvec[6], hvec[7], 1.0,
+    ))
+}
+
+fn apply(hm: &SMatrix<f64, 3, 3>, x: f64, y: f64) -> Vector2<f64> {
+    let p = hm * nalgebra::Vector3::new(x, y, 1.0);
+    Vector2::new(p.x / p.z, p.y / p.z)
+}
+
+/// Reads the tag in `quad` under each of its 4 rotations; the best grid id within
+/// [`MAX_HAMMING`].
+fn decode(
+    quad: &[Vector2<f64>; 4],
+    grid: &AprilGrid,
+    sample: &dyn Fn(&Vector2<f64>) -> Option<f64>,
+) -> Option<DecodedTag> {
+    let tags = (grid.cols * grid.rows).min(TAG36H11.len());
+    let gap = 0.5 * grid.spacing.clamp(0.05, 1.0);
+    let mut best: Option<DecodedTag> = None;
+    for rot in 0..4 {
+        let corners = [0, 1, 2, 3].map(|k| quad[(k + rot) % 4]);
+        let hm = homography(&corners)?;
+        let at = |x: f64, y: f64| sample(&apply(&hm, x, y));
+        let mut white = 0.0;
+        for (x, y) in [(0.5, -gap), (1.0 + gap, 0.5), (0.5, 1.0 + gap), (-gap, 0.5)] {
+            white += at(x, y)? / 4.0;
+        }
+        let mut cells = [[0.0; 10]; 10];
+        let (mut dark, mut border_n) = (0.0, 0.0);
+        for (j, column) in cells.iter_mut().enumerate() {
+            for (k, cell) in column.iter_mut().enumerate() {
+                *cell = at((j as f64 + 0.5) / 10.0, (k as f64 + 0.5) / 10.0)?;
+                if !(2..8).contains(&j) || !(2..8).contains(&k) {
+                    dark += *cell;
+                    border_n += 1.0;
+                }
+            }
+        }
+        dark /= border_n;
+        if white - dark < 10.0 {
+            return None;
+        }
+        let t = 0.5 * (white + dark);
+        let border_dark = (0..10)
+            .flat_map(|j| (0..10).map(move |k| (j, k)))
+            .filter(|&(j, k)| !(2..8).contains(&j) || !(2..8).contains(&k))
+            .filter(|&(j, k)| cells[j][k] < t)
+            .count();
+        if border_dark < 60 {
+            return None;
+        }
+        let mut code = 0u64;
+        for j in 2..8 {
+            for k in 2..8 {
+                if cells[j][k] > t {
+                    code |= 1 << ((k - 2) * 6 + (7 - j));
+                }
+            }
+        }
+        for (id, c) in TAG36H11.iter().enumerate().take(tags) {
+            let hamming = (c ^ code).count_ones();
+            if hamming <= MAX_HAMMING && best.is_none_or(|b| hamming < b.hamming) {
+                best = Some(DecodedTag {
+                    id,
+                    corners,
+                    hamming,
+                });
+            }
+        }
+    }
+    best
+}
+
+/// Bilinear sample of `g` (row-major `w × h`) at `p`; `None` outside.
+fn bilinear(g: &[f64], w: usize, h: usize, p: &Vector2<f64>) -> Option<f64> {
+    if !(p.x >= 0.0 && p.y >= 0.0 && p.x < (w - 1) as f64 && p.y < (h - 1) as f64) {
+        return None;
+    }
+    let (i, j) = (p.x.floor() as usize, p.y.floor() as usize);
+    let (a, b) = (p.x - i as f64, p.y - j as f64);
+    let v = |x: usize, y: usize| g[y * w + x];
+    Some(
+        v(i, j) * (1.0 - a) * (1.0 - b)
+            + v(i + 1, j) * a * (1.0 - b)
+            + v(i, j + 1) * (1.0 - a) * b
+            + v(i + 1, j + 1) * a * b,
+    )
 }
 
 #[cfg(test)]

@@ -5,8 +5,8 @@
 //! ```text
 //! geometry:    target coordinates at the pixel corners (u ± ½, v ± ½) from the lens's inverse
 //!              and the target plane; inside a pixel they are interpolated bilinearly (the map
-//!              is smooth at the scale of a pixel) and the reflectance is averaged over n × n
-//!              sub-samples; grey = dark + reflectance·(light − dark), background off the target
+//!              is smooth at the scale of a pixel); a pixel whose 3 × 3 probes agree takes that
+//!              value, the others average (4n)² sub-samples (R2 sequence, shifted per pixel); grey = dark + reflectance·(light − dark), background off the target
 //! optics:      Gaussian point-spread function of σ = blur_sigma_px (0: none)
 //! lighting:    grey ← grey·g(u, v), a smooth gain field, g = 1 − falloff·t,
 //!              t = ½·(linear ramp across the image along a seeded direction, 0 → 1)
@@ -117,7 +117,7 @@ pub struct RenderSettings {
     pub width: u32,
     /// Image height, pixels.
     pub height: u32,
-    /// `n`: `n × n` reflectance samples per pixel.
+    /// `n`: pixels on an edge average `(4n)²` reflectance samples (see the module docs).
     pub supersample: u32,
     /// Photometric effects.
     pub photometric: Photometric,
@@ -241,25 +241,60 @@ fn render_levels(
                 let [Some(p00), Some(p10), Some(p01), Some(p11)] = quad else {
                     continue;
                 };
-                let mut sum = 0.0;
-                for sj in 0..n {
-                    let b = (f64::from(sj) + 0.5) / f64::from(n);
-                    for si in 0..n {
-                        let a = (f64::from(si) + 0.5) / f64::from(n);
-                        let p = p00 * ((1.0 - a) * (1.0 - b))
-                            + p10 * (a * (1.0 - b))
-                            + p01 * ((1.0 - a) * b)
-                            + p11 * (a * b);
-                        sum += match target.reflectance(p.x, p.y) {
-                            Some(rho) => dark + rho * (light - dark),
-                            None => background,
-                        };
+                let at = |a: f64, b: f64| {
+                    let p = p00 * ((1.0 - a) * (1.0 - b))
+                        + p10 * (a * (1.0 - b))
+                        + p01 * ((1.0 - a) * b)
+                        + p11 * (a * b);
+                    match target.reflectance(p.x, p.y) {
+                        Some(rho) => dark + rho * (light - dark),
+                        None => background,
                     }
+                };
+                // A pixel whose 3 × 3 probes agree is uniform; only the others (edges,
+                // about one pixel in ten) are integrated with (4n)² sub-samples.
+                let probe = at(0.5, 0.5);
+                let uniform = [0.0, 0.5, 1.0]
+                    .iter()
+                    .all(|&a| [0.0, 0.5, 1.0].iter().all(|&b| at(a, b) == probe));
+                if uniform {
+                    *dst = probe;
+                    continue;
                 }
-                *dst = sum / f64::from(n * n);
+                let shift = pixel_shift(i, j);
+                let m = (4 * n) * (4 * n);
+                let sum: f64 = (0..m)
+                    .map(|k| {
+                        let (a, b) = sample_offset(k, shift);
+                        at(a, b)
+                    })
+                    .sum();
+                *dst = sum / f64::from(m);
             }
         });
     out
+}
+
+/// Sub-sample `k` inside a pixel: the R2 low-discrepancy sequence, shifted by `shift`
+/// (modulo 1). A regular n × n grid would put the edges of a nearly axis-aligned square at
+/// multiples of 1/n in every pixel alike, a bias of up to 1/(2n) px; the per-pixel shift makes
+/// those errors independent from pixel to pixel, so they average out along an edge.
+fn sample_offset(k: u32, shift: (f64, f64)) -> (f64, f64) {
+    const A1: f64 = 0.754_877_666_246_692_7;
+    const A2: f64 = 0.569_840_290_998_053_3;
+    let k = f64::from(k);
+    ((shift.0 + k * A1).fract(), (shift.1 + k * A2).fract())
+}
+
+/// A pseudo-random shift in `[0, 1)²` for pixel `(i, j)` (an integer hash, deterministic).
+fn pixel_shift(i: usize, j: usize) -> (f64, f64) {
+    let mut x = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 29;
+    let unit = |v: u64| (v >> 11) as f64 / (1u64 << 53) as f64;
+    (unit(x), unit(x.rotate_left(32)))
 }
 
 /// The gain field `g = 1 − falloff·t` of the [module documentation](self), row-major.

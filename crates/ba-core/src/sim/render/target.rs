@@ -24,9 +24,11 @@ use nalgebra::Vector3;
 
 use crate::detect::AprilGrid;
 
-/// The 36h11 codes (Kalibr's and AprilTag's table, as the `aprilgrid` crate holds it).
+/// The 36h11 code of tag `id` ([`crate::detect::aprilgrid::tag36h11`]).
 pub fn tag36h11_code(id: usize) -> Option<u64> {
-    aprilgrid::tag_families::T36H11.get(id).copied()
+    crate::detect::aprilgrid::tag36h11::TAG36H11
+        .get(id)
+        .copied()
 }
 
 /// A chessboard: `rows × cols` inner corners `spacing` apart.
