@@ -461,3 +461,120 @@ pub fn truth_poses(data: &MovingCamera, path: &Path) -> Result<Vec<Pose>> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OBS: &str = r#"{"format": "bacal.observations/1", "units": "m",
+        "targets": {"scene": {"type": "scene"}},
+        "cameras": {"cam": {"width": 640, "height": 480}},
+        "frames": [
+          {"id": "0", "time": 0.0, "views": [{"camera": "cam", "target": "scene",
+            "points": [[1, 300.0, 200.0], [2, 340.0, 260.0]]}]},
+          {"id": "1", "time": 0.1, "views": [{"camera": "cam", "target": "scene",
+            "points": [[1, 290.0, 200.0], [2, 330.0, 260.0]]}]}]}"#;
+
+    fn pinhole(f: f64) -> String {
+        format!(
+            r#"{{"width": 640, "height": 480, "model": "pinhole",
+                "intrinsics": {{"fx": {f}, "fy": {f}, "cx": 319.5, "cy": 239.5}}}}"#
+        )
+    }
+
+    fn pose(x: f64) -> String {
+        format!(r#"{{"rotation": [1, 0, 0, 0], "translation": [{x}, 0, 0]}}"#)
+    }
+
+    /// Writes the observations and a start whose cameras are `cameras` (name, fx) in this order.
+    fn files(dir: &Path, cameras: &[(&str, f64)]) -> (std::path::PathBuf, std::path::PathBuf) {
+        let obs = dir.join("obs.json");
+        std::fs::write(&obs, OBS).unwrap();
+        let cams: Vec<String> = cameras
+            .iter()
+            .map(|(n, f)| format!("\"{n}\": {}", pinhole(*f)))
+            .collect();
+        let start = format!(
+            r#"{{"format": "bacal.truth/1", "cameras": {{{}}},
+                "frames": [{{"id": "0", "rig_from_world": {}}}, {{"id": "1", "rig_from_world": {}}}],
+                "points": {{"1": [0, 0, 10]}}}}"#,
+            cams.join(", "),
+            pose(0.0),
+            pose(-0.1)
+        );
+        let initial = dir.join("initial.json");
+        std::fs::write(&initial, start).unwrap();
+        (obs, initial)
+    }
+
+    fn fx_of(obs: &Path, initial: &Path) -> Result<f64> {
+        let options = LoadOptions {
+            initial: Some(initial),
+            ..LoadOptions::default()
+        };
+        Ok(load(obs, kind(obs), &options)?.data.camera.params()[0])
+    }
+
+    #[test]
+    fn the_start_camera_is_the_one_of_the_observations_name_whatever_the_file_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let (obs, initial) = files(dir.path(), &[("other", 100.0), ("cam", 200.0)]);
+        assert_eq!(fx_of(&obs, &initial).unwrap(), 200.0);
+        let (obs, initial) = files(dir.path(), &[("cam", 300.0), ("other", 100.0)]);
+        assert_eq!(fx_of(&obs, &initial).unwrap(), 300.0);
+        // One camera of another name serves; two without the name are refused, named.
+        let (obs, initial) = files(dir.path(), &[("left", 400.0)]);
+        assert_eq!(fx_of(&obs, &initial).unwrap(), 400.0);
+        let (obs, initial) = files(dir.path(), &[("a", 1.0), ("b", 2.0)]);
+        let e = fx_of(&obs, &initial).unwrap_err().to_string();
+        assert!(e.contains("cameras a, b but none called \"cam\""), "{e}");
+    }
+
+    #[test]
+    fn a_calibration_camera_is_found_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cal.json");
+        let cal = format!(
+            r#"{{"format": "bacal.calibration/1", "cameras": {{"left": {}, "cam": {}}}}}"#,
+            pinhole(500.0),
+            pinhole(600.0).replacen('{', &format!(r#"{{"rig_from_camera": {},"#, pose(0.1)), 1)
+        );
+        std::fs::write(&path, cal).unwrap();
+        assert_eq!(calibration_camera(&path, "cam").unwrap().params()[0], 600.0);
+        assert_eq!(
+            calibration_camera(&path, "left").unwrap().params()[0],
+            500.0
+        );
+        let e = calibration_camera(&path, "right").unwrap_err().to_string();
+        assert!(
+            e.contains("no camera \"right\" (the calibration has left, cam)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn missing_points_are_intersected_from_their_rays() {
+        let dir = tempfile::tempdir().unwrap();
+        let (obs, initial) = files(dir.path(), &[("cam", 500.0)]);
+        let loaded = load(
+            &obs,
+            InputKind::Observations,
+            &LoadOptions {
+                initial: Some(&initial),
+                ..LoadOptions::default()
+            },
+        )
+        .unwrap();
+        // Point 1 starts where the start says; point 2 (not in the start) is intersected.
+        assert_eq!(loaded.data.points[0].xyz, Vector3::new(0.0, 0.0, 10.0));
+        assert!(loaded.data.points[1].xyz.iter().all(|v| v.is_finite()));
+        // 10 px of disparity at f = 500 px over a 0.1 baseline: depth 5.
+        assert!(
+            (loaded.data.points[1].xyz.z - 5.0).abs() < 1e-9,
+            "{}",
+            loaded.data.points[1].xyz
+        );
+        assert_eq!(loaded.camera_name, "cam");
+        assert_eq!(loaded.target_name, "scene");
+    }
+}
