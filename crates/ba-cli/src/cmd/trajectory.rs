@@ -29,8 +29,7 @@ use super::adjust::Args;
 use super::solve_flags::check_jacobian;
 use crate::exit::SolveFailed;
 use report::{
-    curve_value, errors_value, label, print_curve, print_summary, print_table, row_value,
-    summary_value,
+    curve_value, errors_value, label, print_curve, report_runs, row_value, summary_value,
 };
 
 /// The pose models of `--trajectory`.
@@ -276,31 +275,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ))));
     }
     Ok(())
-}
-
-/// The warnings and summary of the main (last) run, the other runs' warnings, and the table.
-fn report_runs(runs: &[ba_spline::adjust::compare::ModelRun], data: &MovingCamera, table: bool) {
-    let Some(main) = runs.last() else {
-        return;
-    };
-    if let Ok(a) = &main.result {
-        for w in &a.warnings {
-            eprintln!("warning: {w}");
-        }
-        print_summary(a, &main.model);
-    }
-    for run in runs {
-        if let Ok(a) = &run.result
-            && run.model != main.model
-        {
-            for w in &a.warnings {
-                eprintln!("warning ({}): {w}", run.model.name());
-            }
-        }
-    }
-    if table {
-        print_table(runs, data.frames.len());
-    }
 }
 
 /// `--output`, `--tum`, `--points`.

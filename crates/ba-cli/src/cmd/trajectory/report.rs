@@ -237,3 +237,28 @@ pub(super) fn print_table(rows: &[ModelRun], frames: usize) {
 fn finite(x: f64) -> Value {
     if x.is_finite() { json!(x) } else { Value::Null }
 }
+
+/// The warnings and summary of the main (last) run, the other runs' warnings, and the table.
+pub(super) fn report_runs(runs: &[ModelRun], data: &MovingCamera, table: bool) {
+    let Some(main) = runs.last() else {
+        return;
+    };
+    if let Ok(a) = &main.result {
+        for w in &a.warnings {
+            eprintln!("warning: {w}");
+        }
+        print_summary(a, &main.model);
+    }
+    for run in runs {
+        if let Ok(a) = &run.result
+            && run.model != main.model
+        {
+            for w in &a.warnings {
+                eprintln!("warning ({}): {w}", run.model.name());
+            }
+        }
+    }
+    if table {
+        print_table(runs, data.frames.len());
+    }
+}
