@@ -615,3 +615,133 @@ fn boofcv_fisheye_set_is_found_in_every_image() {
         assert_eq!(v.len(), 24, "{k:?}");
     }
 }
+
+#[test]
+#[ignore = "the AprilGrid detector at a9693d7 finds 6 to 12 of the 12 tags per view here \
+            (204 of 288 corners; those found are within 0.03 px of the truth)"]
+fn calibrate_from_rendered_aprilgrids_recovers_the_camera() {
+    use ba_core::detect::AprilGrid;
+    use ba_core::sim::render::{Lens, Photometric, RenderSettings, Target, render};
+    use nalgebra::{UnitQuaternion, Vector3};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let imgs = d.join("grid");
+    std::fs::create_dir(&imgs).unwrap();
+    let p = [500.0, 501.0, 318.0, 243.0, -0.12, 0.03, 0.0, 0.0, 0.0];
+    let camera =
+        ba_core::camera::Camera::from_name_and_params("brown", &p, 640, 480, None).unwrap();
+    let grid = AprilGrid {
+        cols: 4,
+        rows: 3,
+        tag_size: 40.0,
+        spacing: 0.3,
+    };
+    let target = Target::AprilGrid(grid);
+    let lens = Lens::Camera(camera);
+    let settings = RenderSettings {
+        width: 640,
+        height: 480,
+        supersample: 2,
+        photometric: Photometric::default(),
+    };
+    // The printed side faces the camera: target z (out of the sheet) is the camera's −z, so
+    // the views are turned half a turn about x, then tilted by up to 35°.
+    let centre = Vector3::new(98.0, 72.0, 0.0);
+    let flip = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let mut truth = Vec::new();
+    let n = 6;
+    for i in 0..n {
+        let a = i as f64 / n as f64 * std::f64::consts::TAU;
+        let tilt = (18.0 + 17.0 * (i % 2) as f64).to_radians();
+        let q =
+            UnitQuaternion::from_euler_angles(tilt * a.cos(), tilt * a.sin(), 0.2 * a.cos()) * flip;
+        // The last view is close and off centre.
+        let shift = if i == n - 1 {
+            Vector3::new(90.0, 40.0, 260.0)
+        } else {
+            Vector3::new(30.0 * a.sin(), 20.0 * a.cos(), 380.0 + 20.0 * i as f64)
+        };
+        let pose = ba_core::geometry::Pose::new(q, shift - q * centre);
+        let r = render(&target, &lens, &pose, &settings);
+        r.image
+            .save(imgs.join(format!("grid{:02}.png", i + 1)))
+            .unwrap();
+        truth.push(r.truth);
+    }
+    let (cal, saved) = (d.join("cal.json"), d.join("obs.json"));
+    let out = run(&[
+        "calibrate",
+        "--images",
+        &format!("{}/grid*.png", s(&imgs)),
+        "--board",
+        "aprilgrid:4x3:40mm:0.3",
+        "--camera",
+        "cam",
+        "--model",
+        "brown:k1,k2",
+        "--output",
+        s(&cal),
+        "--save-observations",
+        s(&saved),
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let obs = read_json(&saved);
+    let t = &obs["targets"]["board"];
+    assert_eq!(t["type"], "points");
+    assert_eq!(t["layout"], "aprilgrid");
+    assert_eq!(t["tag_cols"], 4);
+    assert_eq!(t["points"].as_object().unwrap().len(), 48);
+    // Kalibr's corner 9 (corner row 1, column 1): the top-right corner of tag 0.
+    assert_eq!(t["points"]["9"], serde_json::json!([40.0, 40.0, 0.0]));
+    // Every corner found sits on the truth of its id: the detector, the target written and
+    // the renderer agree on Kalibr's numbering.
+    let views = corners(&obs);
+    assert_eq!(views.len(), n, "a grid is found in every view");
+    let (mut worst, mut found, mut visible) = (0.0f64, 0usize, 0usize);
+    for (i, tr) in truth.iter().enumerate() {
+        let pts = &views[&(format!("{:02}", i + 1), "cam".to_string())];
+        // Corners of the tags wholly inside the image.
+        let whole = (0..12)
+            .filter(|&tag| {
+                grid.tag_corner_ids(tag)
+                    .iter()
+                    .all(|id| tr.iter().any(|(t, _)| t == id))
+            })
+            .count();
+        eprintln!(
+            "view {}: {} corners of {whole} whole tags",
+            i + 1,
+            pts.len()
+        );
+        visible += 4 * whole;
+        for &(id, u, v) in pts {
+            let (_, want) = tr
+                .iter()
+                .find(|(tid, _)| *tid as u64 == id)
+                .unwrap_or_else(|| panic!("view {}: id {id} is not in the image", i + 1));
+            worst = worst.max(((u - want.x).powi(2) + (v - want.y).powi(2)).sqrt());
+            found += 1;
+        }
+    }
+    eprintln!(
+        "rendered AprilGrids: {found} corners for {visible} of the tags wholly in view, worst \
+         {worst:.4} px"
+    );
+    assert!(worst < 0.3, "worst corner {worst} px from its truth");
+    assert!(
+        found * 10 >= visible * 9,
+        "{found} of {visible} corners found"
+    );
+    let c = &read_json(&cal)["cameras"]["cam"];
+    for (k, name) in ["fx", "fy", "cx", "cy", "k1", "k2"].iter().enumerate() {
+        let got = c["intrinsics"][name].as_f64().unwrap();
+        let sd = c["std"][name].as_f64().unwrap();
+        eprintln!("{name}: {got:.5} (truth {:.5}, σ {sd:.5})", p[k]);
+        assert!(
+            (got - p[k]).abs() <= 3.0 * sd,
+            "{name}: {got} vs truth {} (σ {sd})",
+            p[k]
+        );
+    }
+}

@@ -15,9 +15,10 @@
 //! rows (z = 0 on the board). The corners form a `2·ROWS × 2·COLS` grid; the corner in corner
 //! row `r`, corner column `c` has id `r·2·COLS + c` and coordinates
 //! `x = ⌊c/2⌋·(1 + SPACING)·TAG + (c mod 2)·TAG`, `y = ⌊r/2⌋·(1 + SPACING)·TAG + (r mod 2)·TAG`.
-//! The four corners of tag `k` (see [`aprilgrid_corner_id`]) are, counter-clockwise in the
+//! The four corners of tag `k` ([`AprilGrid::tag_corner_ids`]) are, counter-clockwise in the
 //! target frame from its bottom-left: `b`, `b + 1`, `b + 2·COLS + 1`, `b + 2·COLS` with
-//! `b = ⌊k/COLS⌋·4·COLS + (k mod COLS)·2`.
+//! `b = ⌊k/COLS⌋·4·COLS + (k mod COLS)·2`; [`AprilGrid::point`] gives the coordinates (the
+//! renderer's `crate::sim::render::target` and the detector share them).
 
 use indexmap::IndexMap;
 use nalgebra::Vector3;
@@ -241,11 +242,8 @@ impl Board {
                 spacing: *square,
             },
             BoardKind::AprilGrid(grid) => {
-                let points: IndexMap<PointId, Vector3<f64>> = (0..4 * grid.cols * grid.rows)
-                    .map(|id| {
-                        let [x, y, z] = aprilgrid_corner_position(grid, id);
-                        (PointId(id as u32), Vector3::new(x, y, z))
-                    })
+                let points: IndexMap<PointId, Vector3<f64>> = (0..grid.point_count())
+                    .filter_map(|id| Some((PointId(id as u32), grid.point(id)?)))
                     .collect();
                 TargetKind::Points(points)
             }
@@ -272,28 +270,6 @@ impl Board {
         }
         m
     }
-}
-
-/// The id of corner `corner` (0 bottom-left, 1 bottom-right, 2 top-right, 3 top-left, in the
-/// target frame) of tag `tag`, in Kalibr's numbering (see the [module docs](self)).
-pub fn aprilgrid_corner_id(grid: &AprilGrid, tag: usize, corner: usize) -> usize {
-    let c2 = 2 * grid.cols;
-    let base = (tag / grid.cols) * 2 * c2 + (tag % grid.cols) * 2;
-    match corner % 4 {
-        0 => base,
-        1 => base + 1,
-        2 => base + c2 + 1,
-        _ => base + c2,
-    }
-}
-
-/// Target coordinates `[x, y, 0]` of AprilGrid corner `id` (Kalibr's `createGridPoints`).
-pub fn aprilgrid_corner_position(grid: &AprilGrid, id: usize) -> [f64; 3] {
-    let c2 = 2 * grid.cols;
-    let (r, c) = (id / c2, id % c2);
-    let pitch = (1.0 + grid.spacing) * grid.tag_size;
-    let along = |k: usize| (k / 2) as f64 * pitch + (k % 2) as f64 * grid.tag_size;
-    [along(c), along(r), 0.0]
 }
 
 fn quote(s: &str) -> String {
@@ -449,24 +425,19 @@ mod tests {
             tag_size: 1.0,
             spacing: 0.5,
         };
-        let ids = |tag| {
-            (0..4)
-                .map(|j| aprilgrid_corner_id(&g, tag, j))
-                .collect::<Vec<_>>()
-        };
+        let ids = |tag| g.tag_corner_ids(tag);
         assert_eq!(ids(0), [0, 1, 5, 4]);
         assert_eq!(ids(1), [2, 3, 7, 6]);
         assert_eq!(ids(2), [8, 9, 13, 12]);
         assert_eq!(ids(3), [10, 11, 15, 14]);
-        assert_eq!(aprilgrid_corner_position(&g, 0), [0.0, 0.0, 0.0]);
-        assert_eq!(aprilgrid_corner_position(&g, 1), [1.0, 0.0, 0.0]);
-        assert_eq!(aprilgrid_corner_position(&g, 2), [1.5, 0.0, 0.0]);
-        assert_eq!(aprilgrid_corner_position(&g, 15), [2.5, 2.5, 0.0]);
+        let at = |id| <[f64; 3]>::from(g.point(id).unwrap());
+        assert_eq!(at(0), [0.0, 0.0, 0.0]);
+        assert_eq!(at(1), [1.0, 0.0, 0.0]);
+        assert_eq!(at(2), [1.5, 0.0, 0.0]);
+        assert_eq!(at(15), [2.5, 2.5, 0.0]);
         // Every tag's corners span a square of side tag_size, counter-clockwise (y up).
         for tag in 0..4 {
-            let p: Vec<_> = (0..4)
-                .map(|j| aprilgrid_corner_position(&g, aprilgrid_corner_id(&g, tag, j)))
-                .collect();
+            let p: Vec<_> = g.tag_corner_ids(tag).iter().map(|&id| at(id)).collect();
             assert_eq!([p[1][0] - p[0][0], p[1][1] - p[0][1]], [1.0, 0.0]);
             assert_eq!([p[2][0] - p[1][0], p[2][1] - p[1][1]], [0.0, 1.0]);
             assert_eq!([p[3][0] - p[2][0], p[3][1] - p[2][1]], [-1.0, 0.0]);
