@@ -46,8 +46,8 @@ pub struct ImageArgs {
     /// Images of one camera: files, folders (their .png/.jpg/.jpeg files) or glob patterns.
     #[arg(long = "images", value_name = "IMAGE", num_args = 1..)]
     pub images: Vec<String>,
-    /// The board: chessboard:COLSxROWS:SQUARE[UNIT] (COLS×ROWS inner corners, e.g.
-    /// chessboard:9x6:25mm) or aprilgrid:COLSxROWS:TAG[UNIT]:SPACING (Kalibr's tagCols,
+    /// The board: `chessboard:COLSxROWS:SQUARE[UNIT]` (COLS×ROWS inner corners, e.g.
+    /// chessboard:9x6:25mm) or `aprilgrid:COLSxROWS:TAG[UNIT]:SPACING` (Kalibr's tagCols,
     /// tagRows, tagSize, tagSpacing, e.g. aprilgrid:6x6:88mm:0.3). UNIT: mm, cm, m, um, in, ft.
     #[arg(long, value_name = "SPEC")]
     pub board: Option<String>,
