@@ -105,7 +105,10 @@ def scenes_for(target_kind, views, seed0):
 
 
 def example_cmd(args):
-    return ["cargo", "run", "-q", "-p", "ba-core", "--example", "detection_study", "--"] + args
+    # ba-core optimised (its dependencies already are in dev builds): the renders integrate
+    # edge pixels with 256 sub-samples.
+    return ["cargo", "run", "-q", "--config", "profile.dev.package.ba-core.opt-level=3",
+            "-p", "ba-core", "--example", "detection_study", "--"] + args
 
 
 def run_example(args):

@@ -5,7 +5,10 @@
 //! - `truth.json` (`bacal.truth/1`): cameras, intrinsics, `rig_from_camera`, per-frame poses,
 //!   points;
 //! - for `sfm`: `problem.bal` (the perturbed start, BAL text) and `truth.bal` (the truth);
-//! - for `sfm` and `vehicle`: `initial.json` (`bacal.truth/1` holding the perturbed start).
+//! - for `sfm` and `vehicle`: `initial.json` (`bacal.truth/1` holding the perturbed start);
+//! - with `--images DIR` (chessboard preset): one PNG per view, `DIR/CAMERA_FRAME.png`,
+//!   rendered by `ba_core::sim::render`, each view's `image` field in `observations.json`
+//!   naming it (use `--noise-px 0` for the exact corner positions as observations).
 
 use std::path::PathBuf;
 
@@ -133,6 +136,15 @@ pub struct Args {
     /// speeding up and braking), in [0, 10); 0 keeps the constant speed.
     #[arg(long, default_value = "0", value_parser = non_negative)]
     pub speed_variation: f64,
+    /// chessboard: also render every view as an 8-bit PNG into this directory.
+    #[arg(long)]
+    pub images: Option<PathBuf>,
+    /// with --images: σ of the optical blur in pixels.
+    #[arg(long, default_value = "1", value_parser = non_negative)]
+    pub image_blur: f64,
+    /// with --images: σ of the sensor noise in grey levels (0–255).
+    #[arg(long, default_value = "0", value_parser = non_negative)]
+    pub image_noise: f64,
 }
 
 impl Args {
@@ -181,9 +193,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let scene = sim::generate(&preset, &options)
         .with_context(|| format!("simulating preset `{}`", preset.name()))?;
+    let images = match &args.images {
+        Some(_) => {
+            let photometric = ba_core::sim::render::Photometric {
+                blur_sigma_px: args.image_blur,
+                noise_grey: args.image_noise,
+                seed: args.seed,
+                ..Default::default()
+            };
+            Some(
+                ba_core::sim::render::render_scene_views(&scene, &photometric, 4)
+                    .context("--images")?,
+            )
+        }
+        None => None,
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let written = sim::write::write_scene(&scene, &args.out)?;
+    let mut written = sim::write::write_scene(&scene, &args.out)?;
+    if let (Some(dir), Some(images)) = (&args.images, images) {
+        written.extend(write_images(&scene, &images, dir, &args.out)?);
+    }
     eprintln!(
         "bacal simulate: preset {}, seed {}, noise {} px: {} cameras, {} frames, {} observations",
         scene.preset,
@@ -197,4 +227,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("  wrote {}", path.display());
     }
     Ok(())
+}
+
+/// Writes the rendered views as PNGs into `dir` and rewrites `out/observations.json` with each
+/// view's `image` field (relative to `out` when `dir` is inside it, else absolute).
+fn write_images(
+    scene: &sim::Scene,
+    images: &[Vec<image::GrayImage>],
+    dir: &std::path::Path,
+    out: &std::path::Path,
+) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut observations = sim::write::to_observations(scene);
+    let mut written = Vec::new();
+    for ((frame, sim_frame), row) in observations
+        .frames
+        .iter_mut()
+        .zip(&scene.frames)
+        .zip(images)
+    {
+        for ((view, sim_view), img) in frame.views.iter_mut().zip(&sim_frame.views).zip(row) {
+            let camera = &scene.cameras[sim_view.camera].name;
+            let path = dir.join(format!("{camera}_{}.png", sim_frame.id));
+            let mut png = Vec::new();
+            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .with_context(|| format!("encoding {}", path.display()))?;
+            ba_core::io::atomic::write_atomic(&path, &png)
+                .with_context(|| format!("writing {}", path.display()))?;
+            let shown = path.strip_prefix(out).unwrap_or(&path);
+            view.image = Some(shown.to_string_lossy().into_owned());
+            written.push(path);
+        }
+    }
+    let obs_path = out.join("observations.json");
+    ba_core::io::observations::write_file(&obs_path, &observations)?;
+    Ok(written)
 }

@@ -7,8 +7,9 @@
 //!            contacts between a tag and Kalibr's corner squares break; label 4-connected
 //!            components; skip specks, huge blobs and components touching the image border
 //! quad       convex hull of a component → its four extreme points (farthest from the centroid,
-//!            farthest from that one, the two farthest from the line between them), each edge
-//!            pushed out by 1.5 px (the erosion and the pixel half-width)
+//!            farthest from that one, the two farthest from the line between them); each side
+//!            a line fitted to the boundary pixels of its middle 70 %, pushed out by 1.5 px
+//!            (the erosion and the pixel half-width); corners where the lines meet
 //! decode     homography from the tag square to the quad; sample g at the 10 × 10 cell centres:
 //!            white = mean at the gaps' middles outside the four edges, dark = mean of the
 //!            border cells, t = (white + dark)/2; ≥ 60 of the 64 border cells darker than t;
@@ -23,7 +24,7 @@
 //!            centrally-symmetric fit of crate::undistort::render::refine_symmetric_corner in a
 //!            window of ±clamp(⌊0.15·side⌋, 2, 6) px (side = the tag's shortest edge), which stays
 //!            inside the symmetric part (the 2-cell border and the corner square); a corner
-//!            whose fit fails or moves more than 2 px from the quad's corner is left out
+//!            whose fit fails or moves more than 3 px from the quad's corner is left out
 //! ```
 //! Partial views are normal: every decoded tag gives its corners; a view with no tag of the
 //! grid is [`NotFound::NoTarget`]. The image is seen from the printed side (a mirrored tag does
@@ -93,7 +94,7 @@ pub fn find_aprilgrid(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<Detecte
         for (id, raw) in grid.tag_corner_ids(tag.id).into_iter().zip(c) {
             let pixel = |x: u32, y: u32| f64::from(image.get_pixel(x, y)[0]);
             if let Some((uv, sigma_px)) = refine_symmetric_corner(pixel, w, h, &raw, half_window)
-                .filter(|(q, _)| (q - raw).norm() <= 2.0)
+                .filter(|(q, _)| (q - raw).norm() <= 3.0)
             {
                 points.push(DetectedPoint {
                     id,
@@ -336,21 +337,47 @@ fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
     if (0..4).any(|k| (quad[k] - quad[(k + 1) % 4]).norm() < 4.0) {
         return None;
     }
-    // Push each edge out (away from the inside) by GROW_PX and intersect neighbours.
+    // Each side's line is fitted (total least squares) to the component's boundary pixels
+    // along its middle 70 %, pushed out (away from the inside) by GROW_PX; neighbours meet
+    // at the corners.
+    let boundary = boundary_pixels(pixels);
     let inside = quad.iter().sum::<Vector2<f64>>() / 4.0;
-    let lines: Vec<(Vector2<f64>, Vector2<f64>)> = (0..4)
-        .map(|k| {
-            let (a, b) = (quad[k], quad[(k + 1) % 4]);
-            let d = (b - a).normalize();
-            let mut n = Vector2::new(-d.y, d.x);
-            if n.dot(&(a - inside)) < 0.0 {
-                n = -n;
-            }
-            (a + n * GROW_PX, d)
-        })
-        .collect();
+    let mut lines = [(Vector2::zeros(), Vector2::zeros()); 4];
+    for (k, line) in lines.iter_mut().enumerate() {
+        let (a, b) = (quad[k], quad[(k + 1) % 4]);
+        let len = (b - a).norm();
+        let d = (b - a) / len;
+        let near: Vec<Vector2<f64>> = boundary
+            .iter()
+            .filter(|p| {
+                let t = (*p - a).dot(&d) / len;
+                (0.15..=0.85).contains(&t) && (*p - a).perp(&d).abs() < 2.0
+            })
+            .copied()
+            .collect();
+        let (point, dir) = if near.len() >= 4 {
+            let c = near.iter().sum::<Vector2<f64>>() / near.len() as f64;
+            let scatter: nalgebra::Matrix2<f64> =
+                near.iter().map(|p| (p - c) * (p - c).transpose()).sum();
+            let eig = scatter.symmetric_eigen();
+            let k_max = if eig.eigenvalues[0] >= eig.eigenvalues[1] {
+                0
+            } else {
+                1
+            };
+            let e: Vector2<f64> = eig.eigenvectors.column(k_max).into_owned();
+            (c, if e.dot(&d) < 0.0 { -e } else { e })
+        } else {
+            (a, d)
+        };
+        let mut n = Vector2::new(-dir.y, dir.x);
+        if n.dot(&(point - inside)) < 0.0 {
+            n = -n;
+        }
+        *line = (point + n * GROW_PX, dir);
+    }
     let mut grown = quad;
-    for k in 0..4 {
+    for (k, corner) in grown.iter_mut().enumerate() {
         let (p, d) = lines[(k + 3) % 4];
         let (q, e) = lines[k];
         let det = d.perp(&e);
@@ -358,9 +385,34 @@ fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
             return None;
         }
         let t = (q - p).perp(&e) / det;
-        grown[k] = p + d * t;
+        *corner = p + d * t;
+    }
+    // The fitted corners stay near the extreme points (a wild fit is no tag).
+    if grown
+        .iter()
+        .zip(&quad)
+        .any(|(g, q)| (g - q).norm() > 0.25 * (quad[0] - quad[2]).norm())
+    {
+        return None;
     }
     Some(grown)
+}
+
+/// The pixels of a component with a 4-neighbour outside it, as points.
+fn boundary_pixels(pixels: &[(usize, usize)]) -> Vec<Vector2<f64>> {
+    let set: std::collections::HashSet<(usize, usize)> = pixels.iter().copied().collect();
+    pixels
+        .iter()
+        .filter(|&&(x, y)| {
+            x == 0
+                || y == 0
+                || !set.contains(&(x - 1, y))
+                || !set.contains(&(x + 1, y))
+                || !set.contains(&(x, y - 1))
+                || !set.contains(&(x, y + 1))
+        })
+        .map(|&(x, y)| Vector2::new(x as f64, y as f64))
+        .collect()
 }
 
 /// The homography taking the unit square's (0,0), (1,0), (1,1), (0,1) to `quad`.

@@ -437,3 +437,67 @@ pub fn to_detector_image(image: &GrayImage) -> crate::detect::GrayImage {
 
 #[cfg(test)]
 mod tests;
+
+/// Renders every view of a simulated `scene` whose targets are chessboards (the `chessboard`
+/// preset): `images[f][v]` is view `v` of frame `f`, seen by its camera at the frame's pose.
+/// The seed of view `v` of frame `f` is `photometric.seed + 1000·f + v`, so every image has
+/// its own noise. Other targets are an [`Error::Invalid`](crate::Error::Invalid).
+pub fn render_scene_views(
+    scene: &super::Scene,
+    photometric: &Photometric,
+    supersample: u32,
+) -> crate::Result<Vec<Vec<GrayImage>>> {
+    let targets = scene
+        .targets
+        .iter()
+        .map(|t| match t {
+            super::SimTarget::Chessboard {
+                rows,
+                cols,
+                spacing,
+                ..
+            } => Ok(Target::Chessboard(Board {
+                rows: *rows,
+                cols: *cols,
+                spacing: *spacing,
+            })),
+            other => Err(crate::Error::Invalid(format!(
+                "images can be rendered only of chessboard targets, not of `{}`",
+                other.name()
+            ))),
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let mut images = Vec::with_capacity(scene.frames.len());
+    for (f, frame) in scene.frames.iter().enumerate() {
+        let mut row = Vec::with_capacity(frame.views.len());
+        for (v, view) in frame.views.iter().enumerate() {
+            let cam = scene.cameras.get(view.camera).ok_or_else(|| {
+                crate::Error::Invalid(format!("view {v} of frame {f}: no camera"))
+            })?;
+            let target = targets.get(view.target).ok_or_else(|| {
+                crate::Error::Invalid(format!("view {v} of frame {f}: no target"))
+            })?;
+            let cam_from_target = cam.rig_from_camera.inverse() * frame.rig_from_world;
+            let settings = RenderSettings {
+                width: cam.width,
+                height: cam.height,
+                supersample,
+                photometric: Photometric {
+                    seed: photometric.seed.wrapping_add(1000 * f as u64 + v as u64),
+                    ..photometric.clone()
+                },
+            };
+            row.push(
+                render(
+                    target,
+                    &Lens::Camera(cam.camera.clone()),
+                    &cam_from_target,
+                    &settings,
+                )
+                .image,
+            );
+        }
+        images.push(row);
+    }
+    Ok(images)
+}
