@@ -14,7 +14,7 @@ pub mod aprilgrid;
 pub mod chessboard;
 
 pub use aprilgrid::{AprilGrid, find_aprilgrid};
-pub use chessboard::{ChessboardOptions, find_chessboard};
+pub use chessboard::{ChessboardOptions, Refinement, find_chessboard};
 
 /// A grey image as the detectors read it: `f32` grey levels on a 0–255 scale (16-bit images
 /// are scaled by 255/65535, colour is converted to luma), pixel `(u, v)` at column `u`, row `v`.

@@ -49,18 +49,36 @@ pub struct ChessboardOptions {
     /// Half-width in pixels of the sub-pixel refinement window: 11, a 23×23 window, as
     /// OpenCV's `cornerSubPix(img, corners, (11, 11), …)` in OpenCV's calibration sample and
     /// in `scripts/detect_corners.py` (OpenCV's `winSize` *is* the half-width). Where the
-    /// board's squares are so small that the window would reach the next parallel edge, it
-    /// shrinks to 0.7 × the local spacing across the grid lines (never below 2).
+    /// board's squares are smaller than the window, it shrinks to `d`, the local distance
+    /// between parallel grid lines (never below 2).
     pub refine_half_width: usize,
     /// Largest number of refinement steps (OpenCV's `TermCriteria` count, 30).
     pub refine_max_iterations: usize,
     /// The refinement stops when a step is shorter than this, in pixels (OpenCV's
     /// `TermCriteria` epsilon, 1e-3).
     pub refine_epsilon: f64,
+    /// The final sub-pixel refinement (default [`Refinement::GradientOrthogonality`], OpenCV's).
+    pub refinement: Refinement,
     /// σ (pixels) of the Gaussian blur before the saddle response and the junction test.
     pub blur_sigma: f64,
     /// At most this many saddle peaks are examined (strongest first).
     pub max_candidates: usize,
+}
+
+/// How corners are refined to sub-pixel precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Refinement {
+    /// OpenCV's `cornerSubPix` (gradient orthogonality, bilinear window): the same corners as
+    /// OpenCV to a few thousandths of a pixel; on sharp edges its bilinear sampling biases a
+    /// corner by 0.02–0.05 px depending on its sub-pixel phase.
+    GradientOrthogonality,
+    /// Gradient orthogonality with a window kept clear of the next parallel edges
+    /// (half-width ≤ `(d − 3)/√2`, `d` the local line spacing), then a fit of the corner's
+    /// central symmetry on the image
+    /// blurred by σ = 1 px (bicubic, window half-width ≤ 4: small, since curved lines break the symmetry): no phase bias, more accurate
+    /// against truth on renders; departs from OpenCV's corners by a few hundredths of a pixel.
+    CentralSymmetry,
 }
 
 impl Default for ChessboardOptions {
@@ -69,6 +87,7 @@ impl Default for ChessboardOptions {
             refine_half_width: 11,
             refine_max_iterations: 30,
             refine_epsilon: 1e-3,
+            refinement: Refinement::GradientOrthogonality,
             blur_sigma: 1.5,
             max_candidates: 4000,
         }
@@ -82,8 +101,14 @@ const RELATIVE_THRESHOLD: f32 = 1e-4;
 /// levels at σ = 2.5 px, while sensor noise of 5 grey levels gives `S` of a few hundredths
 /// after the blur.
 const ABSOLUTE_THRESHOLD: f32 = 0.25;
-/// The refinement window's half-width is at most this fraction of the local spacing.
+/// With [`Refinement::GradientOrthogonality`] the window's half-width is at most this fraction
+/// of `d`, the local distance between parallel grid lines. A tighter window (`(d − 3)/√2`,
+/// clear of the next edges in a grid turned by 45°, what [`Refinement::CentralSymmetry`]
+/// uses) departs from OpenCV's 23×23 window by pixels on the fisheye set's smallest squares,
+/// where OpenCV's window spans neighbouring corners; this one keeps OpenCV's corners there.
 const WINDOW_FRACTION: f64 = 1.0;
+/// Largest window half-width of the central-symmetry refinement.
+const SYMMETRIC_HALF_WIDTH: usize = 4;
 /// At most this many seeds are grown before giving up.
 const MAX_SEEDS: usize = 400;
 
@@ -247,6 +272,7 @@ fn finish(
         numbering::Ambiguity::Size => "the grid's size does not match the board".to_string(),
         numbering::Ambiguity::Unreadable(why) => format!("cannot number the grid: {why}"),
     })?;
+    let sharp = &plane.gaussian_blur(1.0);
     let termination = Termination {
         max_iterations: options.refine_max_iterations.max(1),
         epsilon: options.refine_epsilon,
@@ -260,23 +286,43 @@ fn finish(
             (a >= 0 && b >= 0 && (a as usize) < ni && (b as usize) < nj)
                 .then(|| positions[a as usize + b as usize * ni])
         };
-        let g = neighbour(1, 0)
-            .map(|q| q - p)
-            .or_else(|| neighbour(-1, 0).map(|q| p - q));
-        let hh = neighbour(0, 1)
-            .map(|q| q - p)
-            .or_else(|| neighbour(0, -1).map(|q| p - q));
-        let half_width = match (g, hh) {
-            (Some(g), Some(hh)) => {
-                let sin = (g.x * hh.y - g.y * hh.x).abs() / (g.norm() * hh.norm()).max(1e-12);
-                let spacing = g.norm().min(hh.norm()) * sin;
-                options
-                    .refine_half_width
-                    .min(((WINDOW_FRACTION * spacing).floor() as usize).max(2))
-            }
-            _ => options.refine_half_width,
+        // The smallest distance between neighbouring parallel grid lines here, over the
+        // steps to the neighbours on either side.
+        let steps = |a: Option<Vector2<f64>>, b: Option<Vector2<f64>>| {
+            [a.map(|q| q - p), b.map(|q| p - q)]
+                .into_iter()
+                .flatten()
+                .collect::<Vec<_>>()
         };
-        let refined = subpix::refine(plane, p, half_width, termination);
+        let along_i = steps(neighbour(1, 0), neighbour(-1, 0));
+        let along_j = steps(neighbour(0, 1), neighbour(0, -1));
+        let mut spacing = f64::INFINITY;
+        for g in &along_i {
+            for h in &along_j {
+                let cross = (g.x * h.y - g.y * h.x).abs();
+                spacing = spacing.min(cross / g.norm().max(h.norm()).max(1e-12));
+            }
+        }
+        let half_width = if spacing.is_finite() {
+            // OpenCV's mode keeps OpenCV's window as long as it fits in a square; the accurate
+            // mode keeps the window clear of the next parallel edges.
+            let reach = match options.refinement {
+                Refinement::GradientOrthogonality => WINDOW_FRACTION * spacing,
+                Refinement::CentralSymmetry => (spacing - 3.0) / std::f64::consts::SQRT_2,
+            };
+            options
+                .refine_half_width
+                .min((reach.floor().max(0.0) as usize).max(2))
+        } else {
+            options.refine_half_width
+        };
+        let mut refined = subpix::refine(plane, p, half_width, termination);
+        if options.refinement == Refinement::CentralSymmetry {
+            let hw = half_width.min(SYMMETRIC_HALF_WIDTH);
+            if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw) {
+                refined = better;
+            }
+        }
         out.push(DetectedPoint {
             id,
             uv: [refined.uv.x, refined.uv.y],

@@ -173,6 +173,123 @@ fn normal_equations(
     Normal { a, b }
 }
 
+/// Catmull–Rom weights of the samples at offsets −1, 0, 1, 2 for the fraction `t ∈ [0, 1)`,
+/// and their derivatives in `t`.
+fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
+    let (t2, t3) = (t * t, t * t * t);
+    (
+        [
+            0.5 * (-t3 + 2.0 * t2 - t),
+            0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+            0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+            0.5 * (t3 - t2),
+        ],
+        [
+            0.5 * (-3.0 * t2 + 4.0 * t - 1.0),
+            0.5 * (9.0 * t2 - 10.0 * t),
+            0.5 * (-9.0 * t2 + 8.0 * t + 1.0),
+            0.5 * (3.0 * t2 - 2.0 * t),
+        ],
+    )
+}
+
+/// Bicubic (Catmull–Rom) value and gradient of `plane` at `(x, y)`; `None` within 2 pixels of
+/// the border.
+fn bicubic(plane: &Plane, x: f64, y: f64) -> Option<(f64, Vector2<f64>)> {
+    if !(x >= 1.0 && y >= 1.0 && x < (plane.w - 3) as f64 && y < (plane.h - 3) as f64) {
+        return None;
+    }
+    let (i, j) = (x as usize, y as usize);
+    let (wx, dwx) = catmull_rom(x - i as f64);
+    let (wy, dwy) = catmull_rom(y - j as f64);
+    let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
+    for m in 0..4 {
+        let row = (j + m - 1) * plane.w;
+        let (mut rv, mut rd) = (0.0, 0.0);
+        for k in 0..4 {
+            let p = f64::from(plane.data[row + i + k - 1]);
+            rv += wx[k] * p;
+            rd += dwx[k] * p;
+        }
+        v += wy[m] * rv;
+        gx += wy[m] * rd;
+        gy += dwy[m] * rv;
+    }
+    Some((v, Vector2::new(gx, gy)))
+}
+
+/// Refines `start` by the central symmetry of a corner:
+///
+/// ```text
+/// an X-junction of straight edges, and any blur of it by a symmetric kernel, is centrally
+/// symmetric about the corner (also after an affine map: perspective, locally):
+///     q = argmin Σ_d w_d (B(q + d) − B(q − d))²,   d over half of the (2n+1)² offsets,
+///     w_d = exp(−|d|² / (2 (n/2)²)),  B the blurred image, interpolated bicubically
+/// Gauss–Newton with Levenberg damping; sigma_px = √λ_max(s² (JᵀWJ)⁻¹), s² = cost/(N − 2)
+/// ```
+/// More accurate than gradient orthogonality on sharp, sampled edges (no bilinear phase bias);
+/// `None` when the window leaves the image or the fit does not converge within a pixel.
+pub(super) fn refine_symmetric(
+    blurred: &Plane,
+    start: Vector2<f64>,
+    half_width: usize,
+) -> Option<Refined> {
+    let n = half_width as i64;
+    let sigma = half_width as f64 / 2.0;
+    let mut offsets = Vec::new();
+    for dy in 0..=n {
+        for dx in -n..=n {
+            if dy == 0 && dx <= 0 {
+                continue;
+            }
+            let d = Vector2::new(dx as f64, dy as f64);
+            offsets.push((d, (-d.norm_squared() / (2.0 * sigma * sigma)).exp()));
+        }
+    }
+    let eval = |q: &Vector2<f64>| -> Option<(f64, Matrix2<f64>, Vector2<f64>)> {
+        let (mut cost, mut h, mut g) = (0.0, Matrix2::zeros(), Vector2::zeros());
+        for (d, w) in &offsets {
+            let (va, ga) = bicubic(blurred, q.x + d.x, q.y + d.y)?;
+            let (vb, gb) = bicubic(blurred, q.x - d.x, q.y - d.y)?;
+            let (r, j) = (va - vb, ga - gb);
+            cost += w * r * r;
+            h += j * j.transpose() * *w;
+            g += j * (w * r);
+        }
+        Some((cost, h, g))
+    };
+    let mut q = start;
+    let (mut cost, mut h, mut g) = eval(&q)?;
+    let mut lambda = 1e-3;
+    for _ in 0..50 {
+        let damped = h + Matrix2::from_diagonal(&h.diagonal()) * lambda;
+        let step = -(damped.try_inverse()? * g);
+        let next = q + step;
+        match eval(&next) {
+            Some((c, hn, gn)) if c <= cost => {
+                (q, cost, h, g) = (next, c, hn, gn);
+                lambda = (lambda * 0.1).max(1e-9);
+                if step.norm() < 1e-6 {
+                    break;
+                }
+            }
+            _ => {
+                lambda *= 10.0;
+                if lambda > 1e8 {
+                    break;
+                }
+            }
+        }
+    }
+    if (q - start).norm() > 1.5 {
+        return None;
+    }
+    let s2 = cost / (offsets.len() as f64 - 2.0).max(1.0);
+    let cov = h.try_inverse()? * s2;
+    let sigma_px = cov.symmetric_eigen().eigenvalues.max().max(0.0).sqrt();
+    Some(Refined { uv: q, sigma_px })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
