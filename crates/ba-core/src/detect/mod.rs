@@ -25,7 +25,7 @@ pub mod set;
 
 pub use aprilgrid::{AprilGrid, find_aprilgrid};
 pub use board::{Board, BoardKind, BoardSpecError};
-pub use chessboard::{ChessboardOptions, find_chessboard};
+pub use chessboard::{ChessboardOptions, Refinement, find_chessboard};
 pub use error::DetectError;
 pub use load::read_gray;
 pub use set::{CameraImages, DetectOptions, DetectedSet, Outcome, Progress, detect_set};
