@@ -272,7 +272,9 @@ fn finish(
         numbering::Ambiguity::Size => "the grid's size does not match the board".to_string(),
         numbering::Ambiguity::Unreadable(why) => format!("cannot number the grid: {why}"),
     })?;
-    let sharp = &plane.gaussian_blur(1.0);
+    // The image the central-symmetry fit reads (only in that mode).
+    let sharp =
+        (options.refinement == Refinement::CentralSymmetry).then(|| plane.gaussian_blur(1.0));
     let termination = Termination {
         max_iterations: options.refine_max_iterations.max(1),
         epsilon: options.refine_epsilon,
@@ -317,7 +319,7 @@ fn finish(
             options.refine_half_width
         };
         let mut refined = subpix::refine(plane, p, half_width, termination);
-        if options.refinement == Refinement::CentralSymmetry {
+        if let Some(sharp) = &sharp {
             let hw = half_width.min(SYMMETRIC_HALF_WIDTH);
             if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw) {
                 refined = better;
