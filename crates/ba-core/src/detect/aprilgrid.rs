@@ -1,15 +1,16 @@
 //! AprilGrid detection: Kalibr's grid of AprilTag 36h11 tags.
 //!
 //! ```text
-//! threshold  g = 3×3 binomial blur of the image;  dark  ⇔  g < box mean of g over ±R px − 1
-//!            (R = max(7, min(W, H)/16)), robust to uneven lighting
-//! split      erode the dark mask (3×3): the tags' black borders survive, the one-point
+//! threshold  g = 3×3 binomial blur of the image;  dark  ⇔  g < min + 0.35·(max − min) of the
+//!            local extremes (±8–12 px), where max − min ≥ 10: robust to uneven lighting
+//! split      erode the dark mask (3×3) 1, 2, then 3 times: the tags' black borders survive, the
 //!            contacts between a tag and Kalibr's corner squares break; label 4-connected
-//!            components; skip specks, huge blobs and components touching the image border
+//!            components at each level; skip specks, huge blobs and components touching the
+//!            image border; a tag decoded at a lighter erosion is kept from that one
 //! quad       convex hull of a component → its four extreme points (farthest from the centroid,
 //!            farthest from that one, the two farthest from the line between them); each side
-//!            a line fitted to the boundary pixels of its middle 70 %, pushed out by 1.5 px
-//!            (the erosion and the pixel half-width); corners where the lines meet
+//!            a line fitted to the boundary pixels of its middle 70 %, pushed out by the erosion
+//!            + 0.5 px (the pixel half-width); corners where the lines meet
 //! decode     homography from the tag square to the quad; sample g at the 10 × 10 cell centres:
 //!            white = mean at the gaps' middles outside the four edges, dark = mean of the
 //!            border cells, t = (white + dark)/2; ≥ 60 of the 64 border cells darker than t;
@@ -62,8 +63,9 @@ pub struct AprilGrid {
 
 /// Largest Hamming distance at which a code is accepted.
 const MAX_HAMMING: u32 = 3;
-/// How far (px) the quad's edges are pushed out after the erosion.
-const GROW_PX: f64 = 1.5;
+/// Erosions tried in turn (px): a blurred or dark-leaning image needs more to part the tags
+/// from their corner squares, a small tag survives only the lighter ones.
+const MAX_EROSION: usize = 3;
 
 /// A decoded tag: its id, its corners (lower-left, lower-right, upper-right, upper-left, see
 /// the [module documentation](self)) as the quad gives them, and its code's Hamming distance.
@@ -126,21 +128,21 @@ pub fn find_tags(image: &GrayImage, grid: &AprilGrid) -> Result<Vec<DecodedTag>,
         return Err(not_found(grid, "image smaller than 16×16 px"));
     }
     let g = binomial_blur(image);
-    let dark = erode(&threshold(&g, w, h), w, h);
     let sample = |p: &Vector2<f64>| bilinear(&g, w, h, p);
     let mut best: BTreeMap<usize, DecodedTag> = BTreeMap::new();
-    for component in components(&dark, w, h) {
-        let Some(quad) = quad_of(&component) else {
-            continue;
-        };
-        let Some(tag) = decode(&quad, grid, &sample) else {
-            continue;
-        };
-        match best.get(&tag.id) {
-            Some(old) if old.hamming <= tag.hamming => {}
-            _ => {
-                best.insert(tag.id, tag);
-            }
+    let mut dark = threshold(&g, w, h);
+    for level in 1..=MAX_EROSION {
+        dark = erode(&dark, w, h);
+        let grow = level as f64 + 0.5;
+        for component in components(&dark, w, h) {
+            let Some(quad) = quad_of(&component, grow) else {
+                continue;
+            };
+            let Some(tag) = decode(&quad, grid, &sample) else {
+                continue;
+            };
+            // A tag found at a lighter erosion keeps its quad (less eroded, closer corners).
+            best.entry(tag.id).or_insert(tag);
         }
     }
     if best.is_empty() {
@@ -172,28 +174,45 @@ fn binomial_blur(image: &GrayImage) -> Vec<f64> {
     out
 }
 
-/// Dark pixels: below the box mean over ±R px (integral image) by more than one grey level.
+/// Dark pixels: below `min + 0.35·(max − min)` of the local extremes (4 × 4 px tiles, their
+/// min and max spread over 5 × 5 tiles), where the local contrast is at least 10 grey
+/// levels. The threshold below the middle opens a gap at the X-junctions between a tag and
+/// its corner squares, also under blur and a dark-leaning response curve.
 fn threshold(g: &[f64], w: usize, h: usize) -> Vec<bool> {
-    let r = (w.min(h) / 16).max(7);
-    let mut integral = vec![0.0; (w + 1) * (h + 1)];
+    const TILE: usize = 4;
+    let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
+    let mut lo = vec![f64::MAX; tw * th];
+    let mut hi = vec![f64::MIN; tw * th];
     for y in 0..h {
-        let mut row = 0.0;
         for x in 0..w {
-            row += g[y * w + x];
-            integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + row;
+            let t = (y / TILE) * tw + x / TILE;
+            lo[t] = lo[t].min(g[y * w + x]);
+            hi[t] = hi[t].max(g[y * w + x]);
         }
     }
+    let spread = |src: &[f64], take_min: bool| -> Vec<f64> {
+        let mut out = src.to_vec();
+        for ty in 0..th {
+            for tx in 0..tw {
+                let mut v = src[ty * tw + tx];
+                for yy in ty.saturating_sub(2)..(ty + 3).min(th) {
+                    for xx in tx.saturating_sub(2)..(tx + 3).min(tw) {
+                        let s = src[yy * tw + xx];
+                        v = if take_min { v.min(s) } else { v.max(s) };
+                    }
+                }
+                out[ty * tw + tx] = v;
+            }
+        }
+        out
+    };
+    let (lo, hi) = (spread(&lo, true), spread(&hi, false));
     let mut dark = vec![false; w * h];
     for y in 0..h {
-        let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
         for x in 0..w {
-            let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
-            let sum = integral[y1 * (w + 1) + x1]
-                - integral[y0 * (w + 1) + x1]
-                - integral[y1 * (w + 1) + x0]
-                + integral[y0 * (w + 1) + x0];
-            let mean = sum / ((x1 - x0) * (y1 - y0)) as f64;
-            dark[y * w + x] = g[y * w + x] < mean - 1.0;
+            let t = (y / TILE) * tw + x / TILE;
+            let range = hi[t] - lo[t];
+            dark[y * w + x] = range >= 10.0 && g[y * w + x] < lo[t] + 0.35 * range;
         }
     }
     dark
@@ -299,8 +318,8 @@ fn shoelace(poly: &[Vector2<f64>]) -> f64 {
 
 /// The component's quadrilateral, ordered with a negative signed area in (u, v) (the order
 /// lower-left, lower-right, upper-right, upper-left of a tag seen from its printed side, up
-/// to a rotation), edges pushed out by [`GROW_PX`].
-fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
+/// to a rotation), edges pushed out by `grow` px.
+fn quad_of(pixels: &[(usize, usize)], grow: f64) -> Option<[Vector2<f64>; 4]> {
     let hull = convex_hull(pixels);
     if hull.len() < 4 {
         return None;
@@ -338,7 +357,7 @@ fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
         return None;
     }
     // Each side's line is fitted (total least squares) to the component's boundary pixels
-    // along its middle 70 %, pushed out (away from the inside) by GROW_PX; neighbours meet
+    // along its middle 70 %, pushed out (away from the inside) by `grow`; neighbours meet
     // at the corners.
     let boundary = boundary_pixels(pixels);
     let inside = quad.iter().sum::<Vector2<f64>>() / 4.0;
@@ -374,7 +393,7 @@ fn quad_of(pixels: &[(usize, usize)]) -> Option<[Vector2<f64>; 4]> {
         if n.dot(&(point - inside)) < 0.0 {
             n = -n;
         }
-        *line = (point + n * GROW_PX, dir);
+        *line = (point + n * grow, dir);
     }
     let mut grown = quad;
     for (k, corner) in grown.iter_mut().enumerate() {
@@ -484,9 +503,9 @@ fn decode(
             return None;
         }
         let mut code = 0u64;
-        for j in 2..8 {
-            for k in 2..8 {
-                if cells[j][k] > t {
+        for (j, column) in cells.iter().enumerate().take(8).skip(2) {
+            for (k, cell) in column.iter().enumerate().take(8).skip(2) {
+                if *cell > t {
                     code |= 1 << ((k - 2) * 6 + (7 - j));
                 }
             }

@@ -401,7 +401,7 @@ pub fn render_chessboard(
 ) -> Gray16 {
     let levels = render_levels(
         &Target::Chessboard(*board),
-        &Lens::Camera(camera.clone()),
+        &Lens::Camera(*camera),
         cam_from_board,
         width,
         height,
@@ -490,7 +490,7 @@ pub fn render_scene_views(
             row.push(
                 render(
                     target,
-                    &Lens::Camera(cam.camera.clone()),
+                    &Lens::Camera(cam.camera),
                     &cam_from_target,
                     &settings,
                 )

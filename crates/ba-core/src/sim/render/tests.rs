@@ -38,16 +38,6 @@ fn settings(photometric: Photometric) -> RenderSettings {
     }
 }
 
-fn bilinear(img: &GrayImage, uv: &Vector2<f64>) -> f64 {
-    let (i, j) = (uv.x.floor() as u32, uv.y.floor() as u32);
-    let (a, b) = (uv.x - f64::from(i), uv.y - f64::from(j));
-    let p = |x: u32, y: u32| f64::from(img.get_pixel(x, y)[0]);
-    p(i, j) * (1.0 - a) * (1.0 - b)
-        + p(i + 1, j) * a * (1.0 - b)
-        + p(i, j + 1) * (1.0 - a) * b
-        + p(i + 1, j + 1) * a * b
-}
-
 /// Every corner's truth is the centre of symmetry of its rendered X-junction: the symmetric
 /// corner fit of the undistortion checks, started 0.9 px off, lands on it (what is left is
 /// the sampling and the 8-bit rounding of the render), whatever the lens.
