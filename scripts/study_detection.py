@@ -108,7 +108,7 @@ def example_cmd(args):
     # ba-core optimised (its dependencies already are in dev builds): the renders integrate
     # edge pixels with 256 sub-samples.
     return ["cargo", "run", "-q", "--config", "profile.dev.package.ba-core.opt-level=3",
-            "-p", "ba-core", "--example", "detection_study", "--"] + args
+            "-p", "ba-core", "--features", "study", "--example", "detection_study", "--"] + args
 
 
 def run_example(args):
