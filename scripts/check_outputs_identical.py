@@ -59,6 +59,8 @@ DELIBERATE: dict[str, str] = {
     "trajectory-error-calibration-missing": "#15 messages: the OS error printed once (was twice)",
     "trajectory-sparse-compare": "#15 messages: a rank deficiency without block names no longer "
     "prints an empty list (`problem:  move` became `problem: move`)",
+    "calibrate-error-no-input": "#10 images: the message for a missing input names the new "
+    "image input (`--images IMAGE… --board SPEC`)",
 }
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')
