@@ -29,23 +29,11 @@ use std::time::Instant;
 /// Minimises `½ Σ ρ(‖r_i/σ_i‖²)` over the free parameters of `problem`, reporting each
 /// iteration to `progress`. On return the problem holds the final values (also when the
 /// report's termination is not `converged`); on `Err` they are unchanged.
-pub fn solve<F>(
-    problem: &mut Problem,
-    options: &SolveOptions,
-    mut progress: F,
-) -> Result<SolveReport>
+pub fn solve<F>(problem: &mut Problem, options: &SolveOptions, progress: F) -> Result<SolveReport>
 where
     F: FnMut(&IterationSummary) + Send,
 {
-    options.validate()?;
-    let threads = resolve_threads(options.threads);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Invalid(format!("cannot start {threads} worker threads: {e}")))?;
-    pool.install(|| {
-        Minimizer::new(problem, options, threads, Kernels::default(), &mut progress)?.run()
-    })
+    solve_with_kernels(problem, options, Kernels::default(), progress)
 }
 
 /// `threads`, or all cores for 0.
@@ -123,7 +111,6 @@ impl Default for Kernels {
 }
 
 /// [`solve`] with a choice of kernels (the engine's tests compare them).
-#[cfg(test)]
 pub(crate) fn solve_with_kernels<F>(
     problem: &mut Problem,
     options: &SolveOptions,

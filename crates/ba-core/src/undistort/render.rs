@@ -9,6 +9,7 @@
 //! ```
 //! The board's layout is documented in [`crate::sim::render::target`].
 
+use crate::detect::chessboard::subpix::catmull_rom;
 use nalgebra::{Matrix2, Vector2};
 
 pub use crate::sim::render::{Board, Gray16, gaussian_blur, render_chessboard};
@@ -160,26 +161,6 @@ pub fn refine_symmetric_corner(
     let dof = (offsets.len() as f64 - 2.0).max(1.0);
     let cov_max = h.try_inverse()?.symmetric_eigenvalues().max() * cost / dof;
     Some((q + origin, cov_max.max(0.0).sqrt()))
-}
-
-/// Catmull–Rom weights of the samples at offsets −1, 0, 1, 2 for the fraction `t ∈ [0, 1)`,
-/// and their derivatives in `t`.
-fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
-    let (t2, t3) = (t * t, t * t * t);
-    (
-        [
-            0.5 * (-t3 + 2.0 * t2 - t),
-            0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
-            0.5 * (-3.0 * t3 + 4.0 * t2 + t),
-            0.5 * (t3 - t2),
-        ],
-        [
-            0.5 * (-3.0 * t2 + 4.0 * t - 1.0),
-            0.5 * (9.0 * t2 - 10.0 * t),
-            0.5 * (-9.0 * t2 + 8.0 * t + 1.0),
-            0.5 * (3.0 * t2 - 2.0 * t),
-        ],
-    )
 }
 
 /// The residuals (signed distances) of `points` to their total-least-squares line; empty for

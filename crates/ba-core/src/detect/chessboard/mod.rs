@@ -30,7 +30,7 @@ mod junction;
 pub mod numbering;
 mod plane;
 mod saddle;
-mod subpix;
+pub(crate) mod subpix;
 
 #[cfg(test)]
 mod tests;

@@ -175,7 +175,7 @@ fn normal_equations(
 
 /// Catmull–Rom weights of the samples at offsets −1, 0, 1, 2 for the fraction `t ∈ [0, 1)`,
 /// and their derivatives in `t`.
-fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
+pub(crate) fn catmull_rom(t: f64) -> ([f64; 4], [f64; 4]) {
     let (t2, t3) = (t * t, t * t * t);
     (
         [
