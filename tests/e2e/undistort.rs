@@ -382,3 +382,41 @@ fn bad_image_input_exits_2() {
     ]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn a_truncated_jpeg_exits_2_naming_it_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, cal) = strong_brown();
+    let cal_p = d.join("cal.json");
+    std::fs::write(&cal_p, cal.to_string()).unwrap();
+    let whole = d.join("whole.jpg");
+    image::GrayImage::from_fn(640, 480, |u, v| {
+        image::Luma([((u / 40 + v / 40) % 2 * 200) as u8])
+    })
+    .save(&whole)
+    .unwrap();
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = d.join("cut.jpg");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let output = d.join("o.png");
+    let run_on = |image: &Path| {
+        run(&[
+            "undistort",
+            "--calibration",
+            cal_p.to_str().unwrap(),
+            "--image",
+            image.to_str().unwrap(),
+            "--output",
+            output.to_str().unwrap(),
+        ])
+    };
+    let out = run_on(&cut);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("cut.jpg"), "{}", stderr(&out));
+    assert!(!output.exists());
+    // The whole file is read and undistorted.
+    let out = run_on(&whole);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(output.exists());
+}

@@ -93,6 +93,13 @@ pub fn image_size(path: &Path) -> Result<(u32, u32), DetectError> {
 
 /// Reads a PNG or JPEG file into a [`GrayImage`] (see the [module docs](self)).
 pub fn read_gray(path: &Path) -> Result<GrayImage, DetectError> {
+    let image = read_image(path)?;
+    to_gray(&image).ok_or_else(|| image_error(path, "decoded image has an unexpected layout"))
+}
+
+/// Reads a PNG or JPEG file as it is (colour and bit depth kept), with the checks of
+/// [`read_gray`]: file and pixel limits before allocating, and a JPEG must be complete.
+pub fn read_image(path: &Path) -> Result<DynamicImage, DetectError> {
     let len = std::fs::metadata(path)
         .map_err(|e| image_error(path, e.to_string()))?
         .len();
@@ -103,11 +110,17 @@ pub fn read_gray(path: &Path) -> Result<GrayImage, DetectError> {
         ));
     }
     let bytes = std::fs::read(path).map_err(|e| image_error(path, e.to_string()))?;
-    decode_gray(&bytes, path)
+    decode_image(&bytes, path)
 }
 
-/// Decodes the bytes of a PNG or JPEG file; `path` names it in errors.
+/// Decodes the bytes of a PNG or JPEG file into a [`GrayImage`]; `path` names it in errors.
 pub fn decode_gray(bytes: &[u8], path: &Path) -> Result<GrayImage, DetectError> {
+    let image = decode_image(bytes, path)?;
+    to_gray(&image).ok_or_else(|| image_error(path, "decoded image has an unexpected layout"))
+}
+
+/// Decodes the bytes of a PNG or JPEG file as they are; `path` names it in errors.
+pub fn decode_image(bytes: &[u8], path: &Path) -> Result<DynamicImage, DetectError> {
     let mut reader = ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| image_error(path, e.to_string()))?;
@@ -121,9 +134,8 @@ pub fn decode_gray(bytes: &[u8], path: &Path) -> Result<GrayImage, DetectError> 
         .map_err(|e| image_error(path, format!("unreadable header: {e}")))?;
     let (w, h) = decoder.dimensions();
     check_size(w, h, path)?;
-    let image = DynamicImage::from_decoder(decoder)
-        .map_err(|e| image_error(path, format!("corrupt or truncated image: {e}")))?;
-    to_gray(&image).ok_or_else(|| image_error(path, "decoded image has an unexpected layout"))
+    DynamicImage::from_decoder(decoder)
+        .map_err(|e| image_error(path, format!("corrupt or truncated image: {e}")))
 }
 
 /// Grey levels on a 0–255 scale (see the [module docs](self)).
