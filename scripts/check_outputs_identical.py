@@ -61,6 +61,8 @@ DELIBERATE: dict[str, str] = {
     "prints an empty list (`problem:  move` became `problem: move`)",
     "calibrate-error-no-input": "#10 images: the message for a missing input names the new "
     "image input (`--images IMAGE… --board SPEC`)",
+    "undistort-error-image-garbage": "#10 images: undistort reads images through "
+    "detect::load (truncated JPEGs refused); the message names the file once, then the fault",
 }
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')

@@ -216,9 +216,8 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
             rig.names().join(", ")
         ),
     };
-    let image = ba_core::detect::load::read_image(path)
-        .map_err(ba_core::Error::from)
-        .with_context(|| format!("reading image {}", path.display()))?;
+    // The error names the file.
+    let image = ba_core::detect::load::read_image(path).map_err(ba_core::Error::from)?;
     let size = (image.width(), image.height());
     let plan = plan_camera(rig, &args.calibration, &name, size, &args.options())
         .with_context(|| format!("undistorting {}", path.display()))?;
