@@ -29,11 +29,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ba_core::detect::draw::{debug_image_path, write_debug_images};
 use ba_core::detect::set::{CameraImages, DetectOptions, DetectedSet, Progress, collect_images};
+use ba_core::detect::summary::summary_value;
 use ba_core::detect::{Board, DetectError, detect_set};
 use ba_core::io::atomic::write_atomic;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations::Observations;
-use serde_json::{Value, json};
 
 use crate::exit::SolveFailed;
 
@@ -358,65 +358,6 @@ pub fn summary_text(set: &DetectedSet) -> String {
     s
 }
 
-/// `bacal.detect-summary/1`.
-pub fn summary_json(set: &DetectedSet, output: Option<&Path>, debug: Option<&Path>) -> Value {
-    let obs = &set.observations;
-    let cameras: serde_json::Map<String, Value> = obs
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(ci, c)| {
-            let images = set.images.iter().filter(|r| r.camera == ci).count();
-            let found = obs
-                .frames
-                .iter()
-                .flat_map(|f| &f.views)
-                .filter(|v| v.camera.index() == ci)
-                .count();
-            (
-                c.name.clone(),
-                json!({"width": c.width, "height": c.height, "images": images, "found": found}),
-            )
-        })
-        .collect();
-    let not_found: Vec<Value> = set
-        .images
-        .iter()
-        .filter_map(|r| match &r.outcome {
-            ba_core::detect::Outcome::NotFound(why) => Some(json!({
-                "camera": obs.cameras[r.camera].name,
-                "image": r.path.to_string_lossy(),
-                "frame": r.frame,
-                "reason": why.to_string(),
-            })),
-            ba_core::detect::Outcome::Found(_) => None,
-        })
-        .collect();
-    let unmatched: Vec<Value> = set
-        .unmatched
-        .iter()
-        .map(|u| {
-            json!({"camera": u.camera, "image": u.path.to_string_lossy(), "frame": u.frame,
-                   "missing": u.missing})
-        })
-        .collect();
-    json!({
-        "format": "bacal.detect-summary/1",
-        "board": set.board.spec,
-        "target": set.board.describe(),
-        "output": output.map(|p| p.to_string_lossy().into_owned()),
-        "debug_images": debug.map(|p| p.to_string_lossy().into_owned()),
-        "images": set.images.len(),
-        "found": set.found(),
-        "frames": obs.frames.len(),
-        "views": obs.frames.iter().map(|f| f.views.len()).sum::<usize>(),
-        "points": obs.num_image_points(),
-        "cameras": Value::Object(cameras),
-        "not_found": not_found,
-        "unmatched": unmatched,
-    })
-}
-
 /// Runs `bacal detect`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let d = detect(
@@ -433,7 +374,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("preparing the observations")?;
     let summary = args
         .json
-        .then(|| summary_json(&d.set, Some(&args.output), d.debug_images.as_deref()));
+        .then(|| summary_value(&d.set, Some(&args.output), d.debug_images.as_deref()));
     write_debug(&d, args.quiet)?;
     write_atomic(&args.output, text.as_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;

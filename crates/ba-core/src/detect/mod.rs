@@ -13,7 +13,7 @@
 //! Around the detectors: [`board`] parses a board spec (`chessboard:9x6:25mm`,
 //! `aprilgrid:6x6:88mm:0.3`) into a target, [`load`] reads PNG and JPEG files, [`set`] detects
 //! a whole set of images of one or several cameras into a `bacal.observations/1` document, and
-//! [`draw`] writes debug images.
+//! [`draw`] writes debug images and [`summary`] describes a detected set (`bacal.detect-summary/1`).
 
 pub mod aprilgrid;
 pub mod board;
@@ -22,6 +22,7 @@ pub mod draw;
 pub mod error;
 pub mod load;
 pub mod set;
+pub mod summary;
 
 pub use aprilgrid::{AprilGrid, find_aprilgrid};
 pub use board::{Board, BoardKind, BoardSpecError};
