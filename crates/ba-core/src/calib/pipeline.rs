@@ -660,11 +660,7 @@ impl Run<'_> {
     fn own_calibration(&mut self, c: usize, start: &mut Start) {
         let data = &self.data;
         let n_cams = data.cameras.len();
-        let mut slot_of_view: Vec<Vec<Option<usize>>> = data
-            .frames
-            .iter()
-            .map(|f| vec![None; f.views.len()])
-            .collect();
+        let mut slot_of_view = no_slots(data);
         let mut slot_names = Vec::new();
         let mut poses = Vec::new();
         for (f, frame) in data.frames.iter().enumerate() {
@@ -737,11 +733,7 @@ impl Run<'_> {
         intrinsics: Vec<Vec<f64>>,
     ) -> (Layout, FitState) {
         let data = &self.data;
-        let mut slot_of_view: Vec<Vec<Option<usize>>> = data
-            .frames
-            .iter()
-            .map(|f| vec![None; f.views.len()])
-            .collect();
+        let mut slot_of_view = no_slots(data);
         let mut slot_names = Vec::new();
         let mut poses = Vec::new();
         for (f, frame) in data.frames.iter().enumerate() {
@@ -1123,6 +1115,14 @@ fn warn_about_outlier_views(logger: &mut Logger<'_>, result: &Calibrated, rms_px
             logger.warn(msg);
         }
     }
+}
+
+/// Per frame and view, the pose slot of the view: none yet.
+fn no_slots(data: &CalibrationData) -> Vec<Vec<Option<usize>>> {
+    data.frames
+        .iter()
+        .map(|f| vec![None; f.views.len()])
+        .collect()
 }
 
 /// `frame "01", view 0 (camera "left")` from the view's index in the observations.
