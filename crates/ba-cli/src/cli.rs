@@ -11,6 +11,10 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Memory budget for what one size from an input or a flag may claim (an image size, a
+    /// count, a rate), e.g. `16G` (default 4G); larger sizes are refused with exit code 2.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = ba_core::limits::parse_bytes)]
+    pub max_memory: Option<u64>,
 }
 
 /// The subcommands.

@@ -15,6 +15,9 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
+    if let Some(bytes) = args.max_memory {
+        ba_core::limits::set_budget(bytes);
+    }
     match cmd::run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => exit::report(&err),

@@ -40,6 +40,7 @@ pub mod error;
 pub mod geometry;
 pub mod init;
 pub mod io;
+pub mod limits;
 pub mod reconstruct;
 pub mod sim;
 pub mod solver;

@@ -184,8 +184,67 @@ impl Args {
     }
 }
 
+/// Bytes one simulated observation claims (the scene, its JSON text), one sfm camera, and one
+/// rendered chessboard view (a 1280×960 image as `f32` and as 8-bit PNG data), for the checks
+/// against the memory budget ([`ba_core::limits`]).
+const OBSERVATION_BYTES: u64 = 512;
+const CAMERA_BYTES: u64 = 4096;
+const RENDERED_VIEW_BYTES: u64 = 1280 * 960 * 6;
+
+impl Args {
+    /// Checks the counts of the preset against the memory budget, naming the flag at fault.
+    fn check_budget(&self) -> Result<(), ba_core::Error> {
+        use ba_core::limits::check;
+        let over = |flag: &str, e: ba_core::limits::Exceeded| {
+            ba_core::Error::invalid_argument(flag, e.to_string())
+        };
+        match self.preset {
+            PresetArg::ThesisTwoPlane => Ok(()),
+            PresetArg::Chessboard => {
+                let corners = u64::from(self.board_rows) * u64::from(self.board_cols);
+                let views = u64::from(self.views) * 2;
+                check("board corners", corners, OBSERVATION_BYTES)
+                    .map_err(|e| over("--board-rows/--board-cols", e))?;
+                check(
+                    "simulated observations (views × corners × cameras)",
+                    views.saturating_mul(corners),
+                    OBSERVATION_BYTES,
+                )
+                .map_err(|e| over("--views", e))?;
+                if self.images.is_some() {
+                    check("rendered views", views, RENDERED_VIEW_BYTES)
+                        .map_err(|e| over("--views", e))?;
+                }
+                Ok(())
+            }
+            PresetArg::Sfm => {
+                let points = u64::from(self.points.unwrap_or(8000));
+                check("cameras", u64::from(self.cameras), CAMERA_BYTES)
+                    .map_err(|e| over("--cameras", e))?;
+                check(
+                    "simulated observations (points × max-views)",
+                    points.saturating_mul(u64::from(self.max_views.min(self.cameras))),
+                    OBSERVATION_BYTES,
+                )
+                .map_err(|e| over("--points", e))
+            }
+            PresetArg::Vehicle => {
+                let points = u64::from(self.points.unwrap_or(600));
+                check("points", points, OBSERVATION_BYTES).map_err(|e| over("--points", e))?;
+                check(
+                    "simulated observations (frames × points)",
+                    u64::from(self.frames).saturating_mul(points),
+                    OBSERVATION_BYTES,
+                )
+                .map_err(|e| over("--frames", e))
+            }
+        }
+    }
+}
+
 /// Runs `bacal simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.check_budget()?;
     let preset = args.preset();
     let options = SimOptions {
         noise_px: args.noise_px,

@@ -221,6 +221,11 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
     let size = (image.width(), image.height());
     let plan = plan_camera(rig, &args.calibration, &name, size, &args.options())
         .with_context(|| format!("undistorting {}", path.display()))?;
+    if let Some((w, h)) = args.size {
+        // The map (24 bytes a pixel) and the output image (at most 8).
+        ba_core::limits::check_image("the undistorted image", w, h, 32)
+            .map_err(|e| ba_core::Error::invalid_argument("--size", e.to_string()))?;
+    }
     let source = plan.source(rig);
     let map = undistort::undistortion_map(
         &source.camera,

@@ -15,10 +15,14 @@
 //! content after the last point. A compressed file is recognised by its `.bz2` extension or
 //! by the bzip2 magic bytes `BZh`.
 //!
-//! The reader is a byte-level tokenizer over the whole file (no per-line `String`s): a
-//! 1 M-observation file (~70 MB) parses in well under a second in a release build.
+//! The reader is a byte-level tokenizer over a stream (no per-line `String`s, and the file or
+//! its decompressed text is never held in memory as a whole): a 1 M-observation file (~70 MB)
+//! parses in well under a second in a release build. The header's counts are checked against
+//! the memory budget ([`crate::limits`]) before anything is reserved, so a small bzip2 file
+//! that inflates to gigabytes, or a header declaring billions of entries, is an error naming
+//! the numbers, in bounded memory.
 
-use std::io::{Read, Write};
+use std::io::{BufRead, Read, Write};
 use std::path::Path;
 
 use super::atomic::write_atomic;
@@ -52,10 +56,30 @@ pub const CAMERA_PARAM_NAMES: [&str; 9] = ["r0", "r1", "r2", "t0", "t1", "t2", "
 /// The bzip2 magic bytes.
 const BZIP2_MAGIC: &[u8] = b"BZh";
 
-/// Reads a BAL file, decompressing it if it is bzip2.
+/// The longest token kept (a BAL number is at most ~25 characters); a longer token is reported
+/// by its start without reading the rest of it.
+const MAX_TOKEN: usize = 256;
+
+/// Bytes a parsed observation, camera and point hold (the budget check of the header's counts,
+/// [`crate::limits`]).
+const OBSERVATION_BYTES: u64 = std::mem::size_of::<BalObservation>() as u64;
+const CAMERA_BYTES: u64 = std::mem::size_of::<[f64; 9]>() as u64;
+const POINT_BYTES: u64 = std::mem::size_of::<[f64; 3]>() as u64;
+
+/// Reads a BAL file, decompressing it if it is bzip2. The file is streamed (never held in
+/// memory as a whole, compressed or not); the header's counts are checked against the memory
+/// budget ([`crate::limits`]) before anything is reserved.
 pub fn read_file(path: &Path) -> Result<BalProblem> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse(&bytes, path)
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let head = reader.fill_buf().map_err(|e| Error::io(path, e))?;
+    if head.starts_with(BZIP2_MAGIC) {
+        parse_stream(bzip2::read::MultiBzDecoder::new(reader), path, true)
+    } else if has_bz2_extension(path) {
+        Err(not_bzip2(path))
+    } else {
+        parse_stream(reader, path, false)
+    }
 }
 
 /// Whether `path` names a bzip2 file by its extension.
@@ -64,63 +88,126 @@ fn has_bz2_extension(path: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("bz2"))
 }
 
+fn not_bzip2(path: &Path) -> Error {
+    Error::Parse {
+        path: path.to_path_buf(),
+        line: 1,
+        msg: "the name ends in .bz2 but the file does not start with the bzip2 magic `BZh`"
+            .to_owned(),
+    }
+}
+
 /// Parses BAL bytes (plain or bzip2); `path` names the file in errors.
 pub fn parse(bytes: &[u8], path: &Path) -> Result<BalProblem> {
     if bytes.starts_with(BZIP2_MAGIC) {
-        let mut text = Vec::with_capacity(bytes.len().saturating_mul(4));
-        bzip2::read::MultiBzDecoder::new(bytes)
-            .read_to_end(&mut text)
-            .map_err(|e| Error::Parse {
-                path: path.to_path_buf(),
-                line: 0,
-                msg: format!("corrupt bzip2 data: {e}"),
-            })?;
-        parse_text(&text, path)
+        parse_stream(bzip2::read::MultiBzDecoder::new(bytes), path, true)
     } else if has_bz2_extension(path) {
-        Err(Error::Parse {
-            path: path.to_path_buf(),
-            line: 1,
-            msg: "the name ends in .bz2 but the file does not start with the bzip2 magic `BZh`"
-                .to_owned(),
-        })
+        Err(not_bzip2(path))
     } else {
         parse_text(bytes, path)
     }
 }
 
-/// A whitespace tokenizer over bytes that tracks the line of each token.
-struct Tokens<'a> {
-    text: &'a [u8],
+/// A whitespace tokenizer over a byte stream that tracks the line of each token. The current
+/// token is kept in `token` (at most [`MAX_TOKEN`] bytes).
+struct Tokens<'a, R: Read> {
+    source: R,
+    buf: Box<[u8]>,
     pos: usize,
+    end: usize,
+    /// The source is exhausted (or failed: `failure`).
+    done: bool,
+    /// A read or decompression error, reported where the text stops.
+    failure: Option<std::io::Error>,
+    compressed: bool,
     line: usize,
     /// Line of the last token returned (where a truncated file is reported).
     last_line: usize,
+    token: Vec<u8>,
     path: &'a Path,
 }
 
-impl<'a> Tokens<'a> {
-    /// The next token and its line, or `None` at the end.
+impl<'a, R: Read> Tokens<'a, R> {
+    fn new(source: R, path: &'a Path, compressed: bool) -> Self {
+        Tokens {
+            source,
+            buf: vec![0; 1 << 16].into_boxed_slice(),
+            pos: 0,
+            end: 0,
+            done: false,
+            failure: None,
+            compressed,
+            line: 1,
+            last_line: 1,
+            token: Vec::with_capacity(MAX_TOKEN),
+            path,
+        }
+    }
+
+    /// The next byte, or `None` at the end of the stream.
     #[inline]
-    fn next(&mut self) -> Option<(&'a [u8], usize)> {
-        let text = self.text;
-        let mut i = self.pos;
-        while i < text.len() && text[i].is_ascii_whitespace() {
-            if text[i] == b'\n' {
+    fn peek(&mut self) -> Option<u8> {
+        if self.pos == self.end {
+            if self.done {
+                return None;
+            }
+            loop {
+                match self.source.read(&mut self.buf) {
+                    Ok(0) => {
+                        self.done = true;
+                        return None;
+                    }
+                    Ok(n) => {
+                        self.pos = 0;
+                        self.end = n;
+                        break;
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => {
+                        self.done = true;
+                        self.failure = Some(e);
+                        return None;
+                    }
+                }
+            }
+        }
+        Some(self.buf[self.pos])
+    }
+
+    /// Reads the next token into `self.token`; returns its line, or `None` at the end.
+    #[inline]
+    fn next(&mut self) -> Result<Option<usize>> {
+        self.token.clear();
+        while let Some(b) = self.peek() {
+            if !b.is_ascii_whitespace() {
+                break;
+            }
+            if b == b'\n' {
                 self.line += 1;
             }
-            i += 1;
+            self.pos += 1;
         }
-        if i == text.len() {
-            self.pos = i;
-            return None;
+        while let Some(b) = self.peek() {
+            if b.is_ascii_whitespace() || self.token.len() > MAX_TOKEN {
+                break;
+            }
+            self.token.push(b);
+            self.pos += 1;
         }
-        let start = i;
-        while i < text.len() && !text[i].is_ascii_whitespace() {
-            i += 1;
+        if let Some(e) = self.failure.take() {
+            let msg = if self.compressed {
+                format!("corrupt bzip2 data: {e}")
+            } else {
+                format!("read error: {e}")
+            };
+            let line = if self.compressed { 0 } else { self.line };
+            return Err(self.error(line, msg));
         }
-        self.pos = i;
+        if self.token.is_empty() {
+            return Ok(None);
+        }
         self.last_line = self.line;
-        Some((&text[start..i], self.line))
+        Ok(Some(self.line))
     }
 
     fn error(&self, line: usize, msg: String) -> Error {
@@ -131,11 +218,12 @@ impl<'a> Tokens<'a> {
         }
     }
 
-    /// The next token, or a "file ends" error describing `what` was expected.
+    /// The next token (in `self.token`) and its line, or a "file ends" error describing
+    /// `what` was expected.
     #[inline]
-    fn expect(&mut self, what: &dyn Fn() -> String) -> Result<(&'a [u8], usize)> {
-        match self.next() {
-            Some(t) => Ok(t),
+    fn expect(&mut self, what: &dyn Fn() -> String) -> Result<usize> {
+        match self.next()? {
+            Some(line) => Ok(line),
             None => Err(self.error(self.last_line, format!("file ends before {}", what()))),
         }
     }
@@ -143,14 +231,14 @@ impl<'a> Tokens<'a> {
     /// The next token as a non-negative integer.
     #[inline]
     fn integer(&mut self, what: &dyn Fn() -> String) -> Result<(u64, usize)> {
-        let (tok, line) = self.expect(what)?;
-        parse_u64(tok).map(|n| (n, line)).ok_or_else(|| {
+        let line = self.expect(what)?;
+        parse_u64(&self.token).map(|n| (n, line)).ok_or_else(|| {
             self.error(
                 line,
                 format!(
                     "expected {} (a non-negative integer), found `{}`",
                     what(),
-                    show(tok)
+                    show(&self.token)
                 ),
             )
         })
@@ -159,8 +247,8 @@ impl<'a> Tokens<'a> {
     /// The next token as a finite number.
     #[inline]
     fn number(&mut self, what: &dyn Fn() -> String) -> Result<f64> {
-        let (tok, line) = self.expect(what)?;
-        let parsed = std::str::from_utf8(tok)
+        let line = self.expect(what)?;
+        let parsed = std::str::from_utf8(&self.token)
             .ok()
             .and_then(|s| s.parse::<f64>().ok());
         match parsed {
@@ -170,7 +258,11 @@ impl<'a> Tokens<'a> {
             }
             None => Err(self.error(
                 line,
-                format!("expected {} (a number), found `{}`", what(), show(tok)),
+                format!(
+                    "expected {} (a number), found `{}`",
+                    what(),
+                    show(&self.token)
+                ),
             )),
         }
     }
@@ -195,18 +287,22 @@ fn parse_u64(tok: &[u8]) -> Option<u64> {
 /// A token for an error message, shortened and made printable.
 fn show(tok: &[u8]) -> String {
     let s = String::from_utf8_lossy(&tok[..tok.len().min(40)]).into_owned();
+    let s: String = s
+        .chars()
+        .map(|c| if c.is_control() { '\u{fffd}' } else { c })
+        .collect();
     if tok.len() > 40 { format!("{s}…") } else { s }
 }
 
 /// Parses uncompressed BAL text.
 pub fn parse_text(text: &[u8], path: &Path) -> Result<BalProblem> {
-    let mut tok = Tokens {
-        text,
-        pos: 0,
-        line: 1,
-        last_line: 1,
-        path,
-    };
+    parse_stream(text, path, false)
+}
+
+/// Parses BAL text from a stream (`compressed`: it is decompressed bzip2, whose errors are
+/// reported as corrupt data).
+fn parse_stream<R: Read>(source: R, path: &Path, compressed: bool) -> Result<BalProblem> {
+    let mut tok = Tokens::new(source, path, compressed);
     let header = |name: &'static str| move || format!("the header's {name}");
     let (num_cameras, _) = tok.integer(&header("num_cameras"))?;
     let (num_points, _) = tok.integer(&header("num_points"))?;
@@ -218,11 +314,24 @@ pub fn parse_text(text: &[u8], path: &Path) -> Result<BalProblem> {
             format!("{num_cameras} cameras or {num_points} points exceed the supported {limit}"),
         ));
     }
-    // Every observation takes at least 8 bytes, every camera 18 and every point 6, so capping
-    // the reservations by the file size keeps a corrupt header from reserving absurd memory;
-    // a truncated file is then reported where it ends.
-    let cap = |n: u64, bytes: u64| n.min(text.len() as u64 / bytes + 1) as usize;
-    let mut observations = Vec::with_capacity(cap(num_observations, 8));
+    let total = num_observations
+        .checked_mul(OBSERVATION_BYTES)
+        .zip(num_cameras.checked_mul(CAMERA_BYTES))
+        .zip(num_points.checked_mul(POINT_BYTES))
+        .and_then(|((o, c), p)| o.checked_add(c)?.checked_add(p));
+    let declared = format!(
+        "cameras, points and observations declared by the header ({num_cameras} cameras, \
+         {num_points} points, {num_observations} observations)"
+    );
+    match total {
+        Some(bytes) => crate::limits::check(declared, bytes, 1),
+        None => crate::limits::check(declared, u64::MAX, 2),
+    }
+    .map_err(|e| tok.error(header_line, e.to_string()))?;
+    // Reserve at most a million entries up front: a header whose counts fit the budget but not
+    // the file is then reported where the file ends, before much is allocated.
+    let cap = |n: u64| n.min(1 << 20) as usize;
+    let mut observations = Vec::with_capacity(cap(num_observations));
     for i in 0..num_observations {
         let what = |field: &'static str| {
             move || format!("observation {i} of {num_observations} ({field})")
@@ -256,7 +365,7 @@ pub fn parse_text(text: &[u8], path: &Path) -> Result<BalProblem> {
         });
     }
 
-    let mut cameras = Vec::with_capacity(cap(num_cameras, 18));
+    let mut cameras = Vec::with_capacity(cap(num_cameras));
     for c in 0..num_cameras {
         let mut values = [0.0; 9];
         for (k, slot) in values.iter_mut().enumerate() {
@@ -271,7 +380,7 @@ pub fn parse_text(text: &[u8], path: &Path) -> Result<BalProblem> {
         cameras.push(values);
     }
 
-    let mut points = Vec::with_capacity(cap(num_points, 6));
+    let mut points = Vec::with_capacity(cap(num_points));
     for p in 0..num_points {
         let mut xyz = [0.0; 3];
         for (k, slot) in xyz.iter_mut().enumerate() {
@@ -285,13 +394,13 @@ pub fn parse_text(text: &[u8], path: &Path) -> Result<BalProblem> {
         points.push(xyz);
     }
 
-    if let Some((extra, line)) = tok.next() {
+    if let Some(line) = tok.next()? {
         return Err(tok.error(
             line,
             format!(
                 "unexpected `{}` after the last point (the header declares {num_cameras} \
                  cameras, {num_points} points, {num_observations} observations)",
-                show(extra)
+                show(&tok.token)
             ),
         ));
     }

@@ -72,6 +72,8 @@ pub fn undistortion_map(
             "cannot map a {source_width}×{source_height} image onto {width}×{height}"
         )));
     }
+    crate::limits::check_image("the undistorted image", width, height, 24)
+        .map_err(|e| Error::invalid_argument("width × height", e.to_string()))?;
     let k = new.params();
     let (w_max, h_max) = (
         f64::from(source_width) - 1.0,

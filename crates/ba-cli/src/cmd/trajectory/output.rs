@@ -67,7 +67,19 @@ pub fn sampled_poses(
         anyhow::bail!("no frame was estimated");
     };
     let (first, last) = (first.time_s, last.time_s);
-    let n = ((last - first) * rate + 1e-9).floor() as usize + 1;
+    let span = (last - first) * rate + 1e-9;
+    // A pose (64 bytes), its TUM line and its JSON value: ~500 bytes a sample (measured).
+    ba_core::limits::check(
+        format!("samples of {:.6e} s at {rate:e} Hz", last - first),
+        if span < 1.8e19 {
+            span as u64 + 1
+        } else {
+            u64::MAX
+        },
+        512,
+    )
+    .map_err(|e| ba_core::Error::invalid_argument("--rate", e.to_string()))?;
+    let n = span.floor() as usize + 1;
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
         let t = first + i as f64 / rate;
