@@ -17,19 +17,26 @@ pub struct Cli {
     pub max_memory: Option<u64>,
 }
 
-/// The subcommands.
+/// The subcommands. Every one takes negative numbers as flag values (`--noise-px -1` is a
+/// value the flag's parser rejects by name, not an unknown flag `-1`).
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Write simulated scenes with known truth (observations + truth files).
+    #[command(allow_negative_numbers = true)]
     Simulate(cmd::simulate::Args),
     /// Bundle-adjust a problem (BAL files; observations with trajectories).
+    #[command(allow_negative_numbers = true)]
     Adjust(cmd::adjust::Args),
     /// Find a chessboard or AprilGrid in images and write the corners (observations).
+    #[command(allow_negative_numbers = true)]
     Detect(cmd::detect::Args),
     /// Calibrate cameras (intrinsics, rig extrinsics) from observations of known targets.
+    #[command(allow_negative_numbers = true)]
     Calibrate(cmd::calibrate::Args),
     /// Triangulate every point seen by two or more calibrated cameras, with covariances.
+    #[command(allow_negative_numbers = true)]
     Reconstruct(cmd::reconstruct::Args),
     /// Undistort points or images into an ideal pinhole camera.
+    #[command(allow_negative_numbers = true)]
     Undistort(cmd::undistort::Args),
 }

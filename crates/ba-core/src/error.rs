@@ -46,7 +46,7 @@ pub enum Error {
     #[error("{0}")]
     NoResult(String),
     /// A camera parameter is outside the model's valid range.
-    #[error("intrinsic `{name}` = {value} is invalid: {reason}")]
+    #[error("intrinsic `{name}` = {} is invalid: {reason}", show_number(*value))]
     InvalidIntrinsic {
         /// Parameter name as in `PARAM_NAMES`.
         name: &'static str,
@@ -114,6 +114,18 @@ pub enum Error {
     /// Detecting a target in images failed (bad images or board spec, or no board anywhere).
     #[error(transparent)]
     Detect(#[from] crate::detect::DetectError),
+}
+
+/// A number for a message: as Rust prints it (the shortest form that reads back), but in
+/// scientific notation where that would be long (|x| ≥ 1e7, or 0 < |x| < 1e-5), so that 1e300
+/// is not shown with 300 digits.
+pub fn show_number(x: f64) -> String {
+    let a = x.abs();
+    if a.is_finite() && (a >= 1e7 || (a > 0.0 && a < 1e-5)) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 /// The text of a [`Error::RankDeficient`] after its `rank-deficient problem: ` prefix:

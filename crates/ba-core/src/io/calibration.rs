@@ -5,7 +5,8 @@
 //! named intrinsics (written in the order given, which the caller takes from the model's
 //! `PARAM_NAMES`) and optional named model constants such as `pixel_size` (written as
 //! `"constants"`, a field this writer adds). Checking that the names fit the model is the
-//! camera module's job.
+//! camera module's job; the reader only uses the built-in models' names to report an intrinsic
+//! that `std` or `fixed` names but `intrinsics` lacks at `intrinsics.NAME`.
 //!
 //! The reader is lenient where a hand-written file would reasonably omit something: the
 //! statistics (`rms_px`, `sigma0`, `observations`, `parameters`), `std`, `fixed`, `frames`,
@@ -236,6 +237,19 @@ pub fn from_value(value: &Value, file: &Path) -> Result<Calibration> {
     })
 }
 
+/// The parameter names of the built-in model `model`, to tell a missing intrinsic from a name
+/// the model does not have (`None` for a model this reader does not know).
+fn model_param_names(model: &str) -> Option<&'static [&'static str]> {
+    use crate::camera::{Bal, Brown, CameraModel, Photogrammetric, Pinhole};
+    Some(match model {
+        "pinhole" => &<Pinhole as CameraModel<4>>::PARAM_NAMES,
+        "brown" => &<Brown as CameraModel<9>>::PARAM_NAMES,
+        "photogrammetric" => &<Photogrammetric as CameraModel<8>>::PARAM_NAMES,
+        "bal" => &<Bal as CameraModel<3>>::PARAM_NAMES,
+        _ => return None,
+    })
+}
+
 fn read_camera(index: usize, name: &str, c: &Node<'_, '_>) -> Result<CalibratedCamera> {
     let positive = |key: &str| -> Result<u32> {
         let n = c.req(key, "a positive integer")?;
@@ -249,7 +263,25 @@ fn read_camera(index: usize, name: &str, c: &Node<'_, '_>) -> Result<CalibratedC
     if intrinsics.is_empty() {
         return Err(intrinsics_node.error("expected at least one intrinsic"));
     }
+    let model = c
+        .get("model")?
+        .and_then(|m| m.str().ok().map(str::to_owned));
+    let model_params = model.as_deref().and_then(model_param_names);
+    // A name in `std` or `fixed` that the model has but `intrinsics` lacks: the intrinsic is
+    // what is missing, and the error names it there.
     let not_an_intrinsic = |n: &Node<'_, '_>, p: &str| {
+        if let (Some(model), Some(params)) = (&model, model_params) {
+            if params.contains(&p) {
+                return intrinsics_node.child_error(
+                    p,
+                    format!(
+                        "missing required field; expected the number \"{p}\" of the `{model}` \
+                         model (`{}` names it)",
+                        n.path()
+                    ),
+                );
+            }
+        }
         let names: Vec<&str> = intrinsics.keys().map(String::as_str).collect();
         n.error(format!(
             "\"{p}\" is not an intrinsic of camera \"{name}\" (intrinsics: {})",

@@ -218,7 +218,10 @@ impl<'v, 'p> Node<'v, 'p> {
         if x > 0.0 {
             Ok(x)
         } else {
-            Err(self.error(format!("expected a positive number, found {x}")))
+            Err(self.error(format!(
+                "expected a positive number, found {}",
+                crate::error::show_number(x)
+            )))
         }
     }
 
@@ -336,13 +339,87 @@ fn render_path<'v>(segments: impl Iterator<Item = Segment<'v>>) -> String {
     }
 }
 
-/// Parses JSON text, reporting a syntax error by line number.
+/// Parses JSON text, reporting a syntax error by line number. A key that appears twice in one
+/// object is an error naming the key and its line (JSON leaves duplicates undefined; silently
+/// keeping one of them would hide a mistake).
 pub fn parse(text: &str, file: &Path) -> Result<Value> {
-    serde_json::from_str(text).map_err(|e| Error::Parse {
-        path: file.to_path_buf(),
-        line: e.line(),
-        msg: format!("invalid JSON: {e}"),
-    })
+    serde_json::from_str::<Unique>(text)
+        .map(|u| u.0)
+        .map_err(|e| Error::Parse {
+            path: file.to_path_buf(),
+            line: e.line(),
+            msg: format!("invalid JSON: {e}"),
+        })
+}
+
+/// A JSON value whose objects have no duplicate keys.
+struct Unique(Value);
+
+impl<'de> serde::Deserialize<'de> for Unique {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        d.deserialize_any(UniqueVisitor).map(Unique)
+    }
+}
+
+struct UniqueVisitor;
+
+impl<'de> serde::de::Visitor<'de> for UniqueVisitor {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, v: bool) -> std::result::Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> std::result::Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> std::result::Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> std::result::Result<Value, E> {
+        Ok(serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number))
+    }
+    fn visit_str<E>(self, v: &str) -> std::result::Result<Value, E> {
+        Ok(Value::String(v.to_owned()))
+    }
+    fn visit_string<E>(self, v: String) -> std::result::Result<Value, E> {
+        Ok(Value::String(v))
+    }
+    fn visit_unit<E>(self) -> std::result::Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> std::result::Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(
+        self,
+        mut seq: A,
+    ) -> std::result::Result<Value, A::Error> {
+        let mut items = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(4096));
+        while let Some(Unique(v)) = seq.next_element()? {
+            items.push(v);
+        }
+        Ok(Value::Array(items))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(
+        self,
+        mut map: A,
+    ) -> std::result::Result<Value, A::Error> {
+        let mut object = serde_json::Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if object.contains_key(&key) {
+                return Err(serde::de::Error::custom(format!(
+                    "the key {} appears twice in one object",
+                    Value::String(key)
+                )));
+            }
+            let Unique(value) = map.next_value()?;
+            object.insert(key, value);
+        }
+        Ok(Value::Object(object))
+    }
 }
 
 /// Reads a whole file as UTF-8 text.

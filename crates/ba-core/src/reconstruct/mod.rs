@@ -218,6 +218,13 @@ pub fn reconstruct(
                 }
                 None => None,
             };
+            if zero_baseline(&observations) {
+                return Err(fail(
+                    "the cameras that see it share one centre (zero baseline): its depth is \
+                     undetermined"
+                        .to_owned(),
+                ));
+            }
             let tri = triangulate(&observations, &options.triangulation, calibration.as_ref())
                 .map_err(|e| fail(e.to_string()))?;
             if tri.diagnostics.behind_camera {
@@ -246,6 +253,19 @@ pub fn reconstruct(
         single_view,
         failures,
     })
+}
+
+/// Whether every camera of `observations` has the same centre (to 1e-12 of the centres'
+/// magnitude): the rays then meet only at that centre and the point's depth is undetermined.
+fn zero_baseline(observations: &[Observation<&crate::camera::Camera>]) -> bool {
+    let centres: Vec<_> = observations
+        .iter()
+        .map(|o| o.cam_from_rig.inverse().translation)
+        .collect();
+    let scale = centres.iter().fold(1.0f64, |m, c| m.max(c.norm()));
+    centres
+        .iter()
+        .all(|c| (c - centres[0]).norm() <= 1e-12 * scale)
 }
 
 /// The accuracy of the reconstructed points of known targets (see [`target_error`]).

@@ -196,6 +196,6 @@ fn check_reduced(
     Err(deficient(
         problem,
         &blocks,
-        "move along a direction the residuals do not determine (an unfixed gauge or a degenerate configuration: fix a pose or a scale, or use Gauge::FreeDamped)",
+        "move along a direction the residuals do not determine (an unfixed gauge or a degenerate configuration: fix a pose or a scale, or give more views)",
     ))
 }
