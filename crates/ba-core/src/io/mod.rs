@@ -9,6 +9,7 @@
 pub mod atomic;
 pub mod bal;
 pub mod calibration;
+pub mod commit;
 pub mod json;
 pub mod libmv;
 pub mod observations;
