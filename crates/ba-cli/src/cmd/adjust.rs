@@ -10,10 +10,12 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use ba_core::io::bal;
+use ba_core::io::commit::Outputs;
 use ba_core::io::summary::SolveSummary;
 use ba_core::solver::{self, Gauge, Loss, SolveReport, Termination};
 use serde_json::{Value, json};
 
+use super::outputs as out;
 use super::solve_flags::{SolveFlags, check_jacobian};
 use crate::exit::SolveFailed;
 
@@ -37,6 +39,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let flags = &args.solve;
     let loss = flags.loss()?;
+    let mut outputs = Outputs::new();
+    outputs.input(&args.problem);
+    let slot = out::declare_opt(&mut outputs, "--output", flags.output.as_deref())?;
     let mut problem_bal = bal::read_file(&args.problem)?;
     problem_bal
         .check_structure()
@@ -61,9 +66,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             report.message
         ))));
     }
-    if let Some(out) = &flags.output {
+    if let (Some(slot), Some(path)) = (slot, &flags.output) {
         solver::bal::write_back(&problem, &blocks, &mut problem_bal)?;
-        bal::write_file(out, &problem_bal)?;
+        out::stage(&outputs, slot, &bal::to_file_bytes(path, &problem_bal)?)?;
+        out::commit(outputs)?;
     }
     Ok(())
 }

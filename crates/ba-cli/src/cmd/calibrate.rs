@@ -13,13 +13,13 @@
 //! document with an added `"calibration"` object on stdout. Exit 2 on bad input, 1 when the
 //! solve fails (rank deficient, diverged).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use ba_core::Error;
 use ba_core::calib::text::{self, TextOptions};
 use ba_core::calib::{self, CalibrateOptions, CalibrationData, FixedParam, LogLevel, ModelRequest};
-use ba_core::io::atomic::write_atomic;
+use ba_core::io::commit::Outputs;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations;
 use ba_core::solver::Loss;
@@ -29,6 +29,7 @@ mod summary;
 use summary::{summary_json, summary_text};
 
 use super::detect;
+use super::outputs as out;
 
 /// Flags of `bacal calibrate`.
 #[derive(Debug, clap::Args)]
@@ -195,18 +196,34 @@ fn input(
 /// Runs `bacal calibrate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let options = options(&args)?;
-    let outputs: Vec<&Path> = args
-        .output
-        .iter()
-        .chain(&args.opencv_yaml)
-        .map(PathBuf::as_path)
-        .collect();
-    let detected = detect::detect_for_calibrate(
+    let images = detect::calibrate_inputs(
         &args.from_images,
         args.observations.is_some() || args.control.is_some(),
-        &outputs,
-        args.quiet,
     )?;
+    // Every destination is checked before the work; nothing is written unless it succeeds.
+    let mut outputs = Outputs::new();
+    for p in args
+        .observations
+        .iter()
+        .chain(&args.control)
+        .chain(&args.image_points)
+    {
+        outputs.input(p);
+    }
+    if let Some(images) = &images {
+        images.register(&mut outputs);
+    }
+    let output_slot = out::declare_opt(&mut outputs, "--output", args.output.as_deref())?;
+    let yaml_slot = out::declare_opt(&mut outputs, "--opencv-yaml", args.opencv_yaml.as_deref())?;
+    let detected = match images {
+        Some(images) => Some(detect::detect_for_calibrate(
+            &args.from_images,
+            images,
+            &mut outputs,
+            args.quiet,
+        )?),
+        None => None,
+    };
     let data = input(&args, detected.as_ref().map(|d| d.detection.observations()))?;
     let quiet = args.quiet;
     let mut log = |level: LogLevel, msg: &str| match level {
@@ -216,33 +233,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let cal = calib::calibrate_with_log(data, &options, &mut log).map_err(classify)?;
 
-    // Every output is prepared before anything is written.
     let document = cal
         .to_json(args.covariance)
         .context("preparing the calibration file")?;
-    let yaml = match &args.opencv_yaml {
-        Some(_) => {
-            let (text, notes) =
-                calib::opencv_yaml::to_string(&cal).context("preparing the OpenCV YAML")?;
-            for n in notes {
-                eprintln!("bacal: warning: --opencv-yaml: {n}");
-            }
-            Some(text)
+    if let Some(slot) = output_slot {
+        out::stage(&outputs, slot, to_pretty_string(&document).as_bytes())?;
+    }
+    if let Some(slot) = yaml_slot {
+        let (text, notes) =
+            calib::opencv_yaml::to_string(&cal).context("preparing the OpenCV YAML")?;
+        for n in notes {
+            eprintln!("bacal: warning: --opencv-yaml: {n}");
         }
-        None => None,
-    };
+        out::stage(&outputs, slot, text.as_bytes())?;
+    }
     let summary = args.json.then(|| summary_json(&cal, args.worst));
     if let Some(d) = &detected {
-        d.write(quiet)?;
+        d.stage(&outputs, quiet)?;
     }
-    if let Some(path) = &args.output {
-        write_atomic(path, to_pretty_string(&document).as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if let (Some(path), Some(text)) = (&args.opencv_yaml, &yaml) {
-        write_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
+    out::commit(outputs)?;
     if !quiet {
         eprint!("{}", summary_text(&cal, args.worst));
     }

@@ -22,19 +22,20 @@
 //! `--json` prints a `bacal.detect-summary/1` document on stdout (see `docs/FORMATS.md`). A
 //! progress bar shows on stderr when it is a terminal (not with `-q`).
 
-use std::collections::HashSet;
+use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ba_core::detect::draw::{debug_image_path, write_debug_images};
+use ba_core::detect::draw::{debug_image_path, render_debug_images};
 use ba_core::detect::set::{CameraImages, DetectOptions, DetectedSet, Progress, collect_images};
 use ba_core::detect::summary::summary_value;
 use ba_core::detect::{Board, DetectError, detect_set};
-use ba_core::io::atomic::write_atomic;
+use ba_core::io::commit::{Outputs, Slot};
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations::Observations;
 
+use super::outputs as out;
 use crate::exit::SolveFailed;
 
 /// The camera name of images given without `--camera`.
@@ -152,53 +153,65 @@ fn cameras(positional: &[String], a: &ImageArgs) -> anyhow::Result<Vec<CameraIma
     Ok(out)
 }
 
-/// Checks before any work that no output would overwrite an input image.
-fn check_outputs(
-    cameras: &[CameraImages],
-    outputs: &[&Path],
-    debug: Option<&Path>,
-) -> anyhow::Result<()> {
-    let canon = |p: &Path| std::fs::canonicalize(p).ok();
-    let inputs: HashSet<PathBuf> = cameras
-        .iter()
-        .flat_map(|c| &c.images)
-        .filter_map(|p| canon(p))
-        .collect();
-    for out in outputs {
-        let dir = match out.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        if !dir.is_dir() {
-            anyhow::bail!(
-                "{}: the folder {} does not exist",
-                out.display(),
-                dir.display()
-            );
-        }
-        if canon(out).is_some_and(|p| inputs.contains(&p)) {
-            anyhow::bail!(
-                "{}: is an input image; it would be overwritten",
-                out.display()
-            );
+/// The board and the cameras' image files of the image flags, parsed before any output is
+/// declared (the images are inputs no output may overwrite).
+#[derive(Debug)]
+pub struct ImageInputs {
+    board: Board,
+    cameras: Vec<CameraImages>,
+}
+
+impl ImageInputs {
+    /// Parses `--board` and lists the images.
+    pub fn parse(positional: &[String], args: &ImageArgs) -> anyhow::Result<Self> {
+        let spec = args.board.as_deref().context(
+            "--board is required with images: e.g. --board chessboard:9x6:25mm (inner corners) \
+             or --board aprilgrid:6x6:88mm:0.3",
+        )?;
+        let board = Board::parse(spec).context("--board")?;
+        let cameras = cameras(positional, args)?;
+        Ok(Self { board, cameras })
+    }
+
+    /// Registers every image as an input of `outputs`.
+    pub fn register(&self, outputs: &mut Outputs) {
+        for img in self.cameras.iter().flat_map(|c| &c.images) {
+            outputs.input(img);
         }
     }
-    if let Some(dir) = debug {
-        for c in cameras {
-            for img in &c.images {
-                let p = debug_image_path(dir, &c.name, img);
-                if canon(&p).is_some_and(|p| inputs.contains(&p)) {
-                    anyhow::bail!(
-                        "--debug-images {}: {} is an input image; it would be overwritten \
-                         (choose another folder)",
-                        dir.display(),
-                        p.display()
-                    );
-                }
+}
+
+/// The declared debug images (`--debug-images DIR`): each path with its slot and the image it
+/// shows (the first image of that path, when two images of a camera share a file stem).
+#[derive(Debug)]
+pub struct DebugSlots {
+    dir: PathBuf,
+    slots: HashMap<PathBuf, (Slot, PathBuf)>,
+}
+
+/// Declares the debug image of every input image (folders created at commit).
+pub fn declare_debug(
+    outputs: &mut Outputs,
+    inputs: &ImageInputs,
+    dir: Option<&Path>,
+) -> anyhow::Result<Option<DebugSlots>> {
+    let Some(dir) = dir else {
+        return Ok(None);
+    };
+    let mut slots = HashMap::new();
+    for c in &inputs.cameras {
+        for img in &c.images {
+            let p = debug_image_path(dir, &c.name, img);
+            if !slots.contains_key(&p) {
+                let slot = out::declare_creating_dirs(outputs, "--debug-images", &p)?;
+                slots.insert(p, (slot, img.clone()));
             }
         }
     }
-    Ok(())
+    Ok(Some(DebugSlots {
+        dir: dir.to_path_buf(),
+        slots,
+    }))
 }
 
 /// A library error as the CLI reports it: no board anywhere exits 1, anything else 2.
@@ -228,13 +241,13 @@ fn progress_bar(total_hint: usize, quiet: bool, what: &str) -> Option<indicatif:
     Some(bar)
 }
 
-/// A detection run: the set found and where its outputs go.
+/// A detection run: the set found and its declared debug images.
 #[derive(Debug)]
 pub struct Detection {
     /// What was found.
     pub set: DetectedSet,
     /// `--debug-images`.
-    pub debug_images: Option<PathBuf>,
+    pub debug: Option<DebugSlots>,
 }
 
 impl Detection {
@@ -242,25 +255,22 @@ impl Detection {
     pub fn observations(&self) -> &Observations {
         &self.set.observations
     }
+
+    /// The `--debug-images` folder.
+    pub fn debug_dir(&self) -> Option<&Path> {
+        self.debug.as_ref().map(|d| d.dir.as_path())
+    }
 }
 
-/// Parses the image flags, checks them and runs the detection (progress on stderr). `output`
-/// is the observations file the views' `image` paths are relative to, if any; `outputs` are
-/// every file the command will write (checked against the inputs first).
+/// Runs the detection on `inputs` (progress on stderr). `output` is the observations file the
+/// views' `image` paths are relative to, if any.
 pub fn detect(
-    positional: &[String],
-    args: &ImageArgs,
+    inputs: ImageInputs,
+    debug: Option<DebugSlots>,
     output: Option<&Path>,
-    outputs: &[&Path],
     quiet: bool,
 ) -> anyhow::Result<Detection> {
-    let spec = args.board.as_deref().context(
-        "--board is required with images: e.g. --board chessboard:9x6:25mm (inner corners) or \
-         --board aprilgrid:6x6:88mm:0.3",
-    )?;
-    let board = Board::parse(spec).context("--board")?;
-    let cameras = cameras(positional, args)?;
-    check_outputs(&cameras, outputs, args.debug_images.as_deref())?;
+    let ImageInputs { board, cameras } = inputs;
     let total: usize = cameras.iter().map(|c| c.images.len()).sum();
     let relative_to = output.map(|o| match o.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -286,29 +296,31 @@ pub fn detect(
             f.reason
         );
     }
-    Ok(Detection {
-        set,
-        debug_images: args.debug_images.clone(),
-    })
+    Ok(Detection { set, debug })
 }
 
-/// Writes the debug images, if asked (progress on stderr).
-pub fn write_debug(d: &Detection, quiet: bool) -> anyhow::Result<()> {
-    let Some(dir) = &d.debug_images else {
+/// Stages the debug images, if asked (progress on stderr).
+pub fn stage_debug(d: &Detection, outputs: &Outputs, quiet: bool) -> anyhow::Result<()> {
+    let Some(debug) = &d.debug else {
         return Ok(());
     };
-    std::fs::create_dir_all(dir).with_context(|| format!("--debug-images {}", dir.display()))?;
     let bar = progress_bar(d.set.images.len(), quiet, "writing debug images");
     let on_progress = |p: Progress<'_>| {
         if let Some(b) = &bar {
             b.set_position(p.done as u64);
         }
     };
-    let result = write_debug_images(&d.set, dir, &on_progress);
+    let sink = |index: usize, path: &Path, bytes: &[u8]| -> ba_core::Result<()> {
+        match (debug.slots.get(path), d.set.images.get(index)) {
+            (Some((slot, shown)), Some(r)) if *shown == r.path => outputs.stage(*slot, bytes),
+            _ => Ok(()),
+        }
+    };
+    let result = render_debug_images(&d.set, &debug.dir, &sink, &on_progress);
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    result.with_context(|| format!("--debug-images {}", dir.display()))?;
+    result.with_context(|| format!("--debug-images {}", debug.dir.display()))?;
     Ok(())
 }
 
@@ -360,24 +372,22 @@ pub fn summary_text(set: &DetectedSet) -> String {
 
 /// Runs `bacal detect`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let d = detect(
-        &args.inputs,
-        &args.input,
-        Some(&args.output),
-        &[&args.output],
-        args.quiet,
-    )?;
-    // Everything is prepared before anything is written; the observations go last.
+    let inputs = ImageInputs::parse(&args.inputs, &args.input)?;
+    let mut outputs = Outputs::new();
+    inputs.register(&mut outputs);
+    let slot = out::declare(&mut outputs, "--output", &args.output)?;
+    let debug = declare_debug(&mut outputs, &inputs, args.input.debug_images.as_deref())?;
+    let d = detect(inputs, debug, Some(&args.output), args.quiet)?;
     let text = d
         .set
         .to_json_string()
         .context("preparing the observations")?;
     let summary = args
         .json
-        .then(|| summary_value(&d.set, Some(&args.output), d.debug_images.as_deref()));
-    write_debug(&d, args.quiet)?;
-    write_atomic(&args.output, text.as_bytes())
-        .with_context(|| format!("writing {}", args.output.display()))?;
+        .then(|| summary_value(&d.set, Some(&args.output), d.debug_dir()));
+    stage_debug(&d, &outputs, args.quiet)?;
+    out::stage(&outputs, slot, text.as_bytes())?;
+    out::commit(outputs)?;
     if !args.quiet {
         eprint!("{}", summary_text(&d.set));
         eprintln!("  wrote {}", args.output.display());
@@ -404,32 +414,28 @@ pub struct CalibrateImages {
 pub struct CalibrateDetection {
     /// The detection.
     pub detection: Detection,
-    /// `--save-observations` and the document to write there.
-    save: Option<(PathBuf, String)>,
+    /// `--save-observations`: its slot and the document to write there.
+    save: Option<(Slot, String)>,
 }
 
 impl CalibrateDetection {
-    /// Writes the debug images and `--save-observations` (call once the calibration has
-    /// succeeded, before its own outputs).
-    pub fn write(&self, quiet: bool) -> anyhow::Result<()> {
-        write_debug(&self.detection, quiet)?;
-        if let Some((path, text)) = &self.save {
-            write_atomic(path, text.as_bytes())
-                .with_context(|| format!("writing {}", path.display()))?;
+    /// Stages the debug images and `--save-observations` (call once the calibration has
+    /// succeeded).
+    pub fn stage(&self, outputs: &Outputs, quiet: bool) -> anyhow::Result<()> {
+        stage_debug(&self.detection, outputs, quiet)?;
+        if let Some((slot, text)) = &self.save {
+            out::stage(outputs, *slot, text.as_bytes())?;
         }
         Ok(())
     }
 }
 
-/// For `calibrate`: runs the detection when image flags are given (`None` otherwise).
-/// `outputs` are calibrate's own output files (checked against the input images).
+/// For `calibrate`: the image inputs when image flags are given (`None` otherwise), checked.
 /// `other_input`: an observations file or `--control` was given too (an error with images).
-pub fn detect_for_calibrate(
+pub fn calibrate_inputs(
     args: &CalibrateImages,
     other_input: bool,
-    outputs: &[&Path],
-    quiet: bool,
-) -> anyhow::Result<Option<CalibrateDetection>> {
+) -> anyhow::Result<Option<ImageInputs>> {
     if args.input.any() && other_input {
         anyhow::bail!("--images replaces the observations file and --control: give one input");
     }
@@ -445,16 +451,27 @@ pub fn detect_for_calibrate(
              NAME=IMAGES for each camera)"
         );
     }
+    Ok(Some(ImageInputs::parse(&[], &args.input)?))
+}
+
+/// For `calibrate`: declares `--save-observations` and the debug images of `inputs` in
+/// `outputs` (the images registered as inputs first), then runs the detection.
+pub fn detect_for_calibrate(
+    args: &CalibrateImages,
+    inputs: ImageInputs,
+    outputs: &mut Outputs,
+    quiet: bool,
+) -> anyhow::Result<CalibrateDetection> {
     let save = args.save_observations.as_deref();
-    let mut all: Vec<&Path> = outputs.to_vec();
-    all.extend(save);
-    let detection = detect(&[], &args.input, save, &all, quiet)?;
+    let save_slot = out::declare_opt(outputs, "--save-observations", save)?;
+    let debug = declare_debug(outputs, &inputs, args.input.debug_images.as_deref())?;
+    let detection = detect(inputs, debug, save, quiet)?;
     if !quiet {
         eprint!("{}", summary_text(&detection.set));
     }
-    let save = match &args.save_observations {
-        Some(p) => Some((
-            p.clone(),
+    let save = match save_slot {
+        Some(slot) => Some((
+            slot,
             detection
                 .set
                 .to_json_string()
@@ -462,5 +479,5 @@ pub fn detect_for_calibrate(
         )),
         None => None,
     };
-    Ok(Some(CalibrateDetection { detection, save }))
+    Ok(CalibrateDetection { detection, save })
 }

@@ -3,6 +3,7 @@
 pub mod adjust;
 pub mod calibrate;
 pub mod detect;
+pub mod outputs;
 pub mod reconstruct;
 pub mod simulate;
 pub mod solve_flags;
@@ -13,6 +14,14 @@ use crate::cli::{Cli, Command};
 
 /// Runs the chosen subcommand.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    outputs::on_interrupt(match &cli.command {
+        Command::Simulate(_) => "simulate",
+        Command::Adjust(_) => "adjust",
+        Command::Calibrate(_) => "calibrate",
+        Command::Detect(_) => "detect",
+        Command::Reconstruct(_) => "reconstruct",
+        Command::Undistort(_) => "undistort",
+    });
     match cli.command {
         Command::Simulate(args) => simulate::run(args),
         Command::Adjust(args) => adjust::run(args),

@@ -31,12 +31,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use ba_core::io::commit::Outputs;
 use ba_core::io::observations;
-use ba_core::io::{atomic, calibration, points};
+use ba_core::io::{calibration, points};
 use ba_core::reconstruct::report::{ReportSettings, cloud, points_text, report_value};
 use ba_core::reconstruct::{self, ReconstructOptions, Rig, RigCovariance};
 use ba_core::triangulation::{LinearMethod, NEAR_PARALLEL_DEG, TriangulationOptions};
 use summary::print_summary;
+
+use super::outputs as out;
 
 mod summary;
 
@@ -130,23 +133,12 @@ impl CovarianceUse {
     }
 }
 
-/// Runs `bacal reconstruct`.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let obs = observations::read_file(&args.observations)
-        .with_context(|| format!("reading observations {}", args.observations.display()))?;
-    let cal = calibration::read_file(&args.calibration)
-        .with_context(|| format!("reading calibration {}", args.calibration.display()))?;
-    let rig = Rig::from_calibration(&cal)
-        .with_context(|| format!("in calibration {}", args.calibration.display()))?;
-    reconstruct::camera_map(&obs, &rig).with_context(|| {
-        format!(
-            "{} does not fit {}",
-            args.observations.display(),
-            args.calibration.display()
-        )
-    })?;
-
-    let (sigma_px, sigma_scale, sigma_source) = match args.sigma_px {
+/// Where σ comes from: (a σ for every view, the scale of each view's σ, the report's source).
+fn sigma(
+    args: &Args,
+    cal: &calibration::Calibration,
+) -> anyhow::Result<(Option<f64>, f64, &'static str)> {
+    Ok(match args.sigma_px {
         None => (None, 1.0, "observations"),
         Some(SigmaArg::Px(x)) => (Some(x), 1.0, "flag"),
         Some(SigmaArg::Calibration) => {
@@ -164,7 +156,66 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             (None, s0, "calibration")
         }
-    };
+    })
+}
+
+/// The calibration's covariance as `--propagate-calibration` asks (warnings on stderr), how it
+/// was used and the parameters it lacks.
+fn rig_covariance(
+    args: &Args,
+    cal: &calibration::Calibration,
+    rig: &Rig,
+) -> anyhow::Result<(Option<RigCovariance>, CovarianceUse, Vec<String>)> {
+    if !args.propagate_calibration {
+        return Ok((None, CovarianceUse::NotRequested, Vec::new()));
+    }
+    match RigCovariance::from_calibration(cal, rig)
+        .with_context(|| format!("in calibration {}", args.calibration.display()))?
+    {
+        Some(c) => {
+            let unlisted = c.unlisted.clone();
+            if !c.unlisted.is_empty() {
+                eprintln!(
+                    "bacal reconstruct: warning: the calibration covariance lacks {} (neither listed nor fixed); they are held exact, which understates the uncertainty",
+                    c.unlisted.join(", ")
+                );
+            }
+            Ok((Some(c), CovarianceUse::Propagated, unlisted))
+        }
+        None => {
+            eprintln!(
+                "bacal reconstruct: warning: --propagate-calibration: {} has no `covariance` block, so the calibration's uncertainty is NOT included; the point covariances hold the pixel noise only (write one with `bacal calibrate --covariance`)",
+                args.calibration.display()
+            );
+            Ok((None, CovarianceUse::Absent, Vec::new()))
+        }
+    }
+}
+
+/// Runs `bacal reconstruct`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    // Every destination is checked before the work; nothing is written unless it succeeds.
+    let mut outputs = Outputs::new();
+    outputs.input(&args.observations);
+    outputs.input(&args.calibration);
+    let output_slot = out::declare_opt(&mut outputs, "--output", args.output.as_deref())?;
+    let ply_slot = out::declare_opt(&mut outputs, "--ply", args.ply.as_deref())?;
+
+    let obs = observations::read_file(&args.observations)
+        .with_context(|| format!("reading observations {}", args.observations.display()))?;
+    let cal = calibration::read_file(&args.calibration)
+        .with_context(|| format!("reading calibration {}", args.calibration.display()))?;
+    let rig = Rig::from_calibration(&cal)
+        .with_context(|| format!("in calibration {}", args.calibration.display()))?;
+    reconstruct::camera_map(&obs, &rig).with_context(|| {
+        format!(
+            "{} does not fit {}",
+            args.observations.display(),
+            args.calibration.display()
+        )
+    })?;
+
+    let (sigma_px, sigma_scale, sigma_source) = sigma(&args, &cal)?;
     let options = ReconstructOptions {
         triangulation: TriangulationOptions {
             linear: match args.linear {
@@ -177,36 +228,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         sigma_px,
         sigma_scale,
     };
-
-    let mut covariance_use = CovarianceUse::NotRequested;
-    let mut unlisted = Vec::new();
-    let rig_covariance = if args.propagate_calibration {
-        match RigCovariance::from_calibration(&cal, &rig)
-            .with_context(|| format!("in calibration {}", args.calibration.display()))?
-        {
-            Some(c) => {
-                covariance_use = CovarianceUse::Propagated;
-                unlisted.clone_from(&c.unlisted);
-                if !c.unlisted.is_empty() {
-                    eprintln!(
-                        "bacal reconstruct: warning: the calibration covariance lacks {} (neither listed nor fixed); they are held exact, which understates the uncertainty",
-                        c.unlisted.join(", ")
-                    );
-                }
-                Some(c)
-            }
-            None => {
-                covariance_use = CovarianceUse::Absent;
-                eprintln!(
-                    "bacal reconstruct: warning: --propagate-calibration: {} has no `covariance` block, so the calibration's uncertainty is NOT included; the point covariances hold the pixel noise only (write one with `bacal calibrate --covariance`)",
-                    args.calibration.display()
-                );
-                None
-            }
-        }
-    } else {
-        None
-    };
+    let (rig_covariance, covariance_use, unlisted) = rig_covariance(&args, &cal, &rig)?;
 
     let rec = reconstruct::reconstruct(&obs, &rig, rig_covariance.as_ref(), &options)?;
     if rec.candidates() == 0 {
@@ -221,14 +243,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     // No result (every point failed): nothing is written.
     let write = !rec.points.is_empty();
-    if let Some(path) = args.output.as_ref().filter(|_| write) {
-        let text = points_text(&obs, &rec, units.as_deref())?;
-        atomic::write_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if let Some(path) = args.ply.as_ref().filter(|_| write) {
-        points::write_ply(path, &cloud(&obs, &rec, units.as_deref()))
-            .with_context(|| format!("writing {}", path.display()))?;
+    if write {
+        if let Some(slot) = output_slot {
+            let text = points_text(&obs, &rec, units.as_deref())?;
+            out::stage(&outputs, slot, text.as_bytes())?;
+        }
+        if let Some(slot) = ply_slot {
+            let text = points::to_ply(&cloud(&obs, &rec, units.as_deref()))?;
+            out::stage(&outputs, slot, text.as_bytes())?;
+        }
+        out::commit(outputs)?;
     }
 
     print_summary(

@@ -13,9 +13,12 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use ba_core::io::commit::Outputs;
 use ba_core::sim::{
     self, ChessboardOptions, Preset, RigKind, SfmOptions, SimOptions, VehicleOptions,
 };
+
+use super::outputs as out;
 
 /// The presets `--preset` accepts.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -208,12 +211,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let mut written = sim::write::write_scene(&scene, &args.out)?;
-    if let (Some(dir), Some(images)) = (&args.images, images) {
-        written.extend(write_images(&scene, &images, dir, &args.out)?);
+    // Nothing is written unless every file can be: the scene's files and images are staged,
+    // then renamed into place (missing folders created then).
+    let mut outputs = Outputs::new();
+    let mut files = sim::write::scene_files(&scene)?;
+    let mut slots = Vec::with_capacity(files.len());
+    for (name, _) in &files {
+        slots.push(out::declare_creating_dirs(
+            &mut outputs,
+            "--out",
+            &args.out.join(name),
+        )?);
     }
+    if let (Some(dir), Some(images)) = (&args.images, images) {
+        let observations = stage_images(&scene, &images, dir, &args.out, &mut outputs)?;
+        if let Some(entry) = files.iter_mut().find(|(n, _)| *n == "observations.json") {
+            entry.1 = ba_core::io::observations::to_string(&observations)?.into_bytes();
+        }
+    }
+    for (slot, (_, bytes)) in slots.into_iter().zip(&files) {
+        out::stage(&outputs, slot, bytes)?;
+    }
+    let written = out::commit(outputs)?;
     eprintln!(
         "bacal simulate: preset {}, seed {}, noise {} px: {} cameras, {} frames, {} observations",
         scene.preset,
@@ -229,17 +248,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes the rendered views as PNGs into `dir` and rewrites `out/observations.json` with each
-/// view's `image` field (relative to `out` when `dir` is inside it, else absolute).
-fn write_images(
+/// Stages the rendered views as PNGs in `dir` and returns the observations with each view's
+/// `image` field (relative to `out` when `dir` is inside it, else absolute).
+fn stage_images(
     scene: &sim::Scene,
     images: &[Vec<image::GrayImage>],
     dir: &std::path::Path,
     out: &std::path::Path,
-) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    outputs: &mut Outputs,
+) -> anyhow::Result<ba_core::io::observations::Observations> {
     let mut observations = sim::write::to_observations(scene);
-    let mut written = Vec::new();
     for ((frame, sim_frame), row) in observations
         .frames
         .iter_mut()
@@ -252,14 +270,11 @@ fn write_images(
             let mut png = Vec::new();
             img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
                 .with_context(|| format!("encoding {}", path.display()))?;
-            ba_core::io::atomic::write_atomic(&path, &png)
-                .with_context(|| format!("writing {}", path.display()))?;
+            let slot = out::declare_creating_dirs(outputs, "--images", &path)?;
+            out::stage(outputs, slot, &png)?;
             let shown = path.strip_prefix(out).unwrap_or(&path);
             view.image = Some(shown.to_string_lossy().into_owned());
-            written.push(path);
         }
     }
-    let obs_path = out.join("observations.json");
-    ba_core::io::observations::write_file(&obs_path, &observations)?;
-    Ok(written)
+    Ok(observations)
 }

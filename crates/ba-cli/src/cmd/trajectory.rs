@@ -16,6 +16,9 @@ mod report;
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
+use ba_core::io::commit::{Outputs, Slot};
+use ba_core::io::json::to_pretty_string;
+use ba_core::io::points;
 use ba_core::solver::{Gauge, Termination};
 use ba_spline::adjust::compare::{
     KnotSpacing, PositionSpacing, Spacings, add_pose_errors, comparison_order, into_main,
@@ -26,6 +29,7 @@ use ba_spline::adjust::{BuildOptions, Intrinsics, Model, MotionPrior, MovingCame
 use serde_json::Value;
 
 use super::adjust::Args;
+use super::outputs as out;
 use super::solve_flags::check_jacobian;
 use crate::exit::SolveFailed;
 use report::{
@@ -181,6 +185,24 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         );
     }
     let loss = flags.loss()?;
+    // Every destination is checked before the work; nothing is written unless it succeeds.
+    let mut outputs = Outputs::new();
+    for p in [
+        Some(&args.problem),
+        t.initial.as_ref(),
+        t.calibration.as_ref(),
+        t.truth.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        outputs.input(p);
+    }
+    let slots = Slots {
+        output: out::declare_opt(&mut outputs, "--output", flags.output.as_deref())?,
+        tum: out::declare_opt(&mut outputs, "--tum", t.tum.as_deref())?,
+        points: out::declare_opt(&mut outputs, "--points", t.points.as_deref())?,
+    };
     let options = LoadOptions {
         initial: t.initial.as_deref(),
         calibration: t.calibration.as_deref(),
@@ -263,12 +285,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             m.insert("comparison".into(), Value::Array(list));
         }
     }
-    write_outputs(args, &loaded, &adjusted, &summary, main_model)?;
+    let failed = adjusted.report.termination == Termination::Failed
+        || !adjusted.report.final_cost.is_finite();
+    if !failed {
+        stage_outputs(
+            args, &outputs, &slots, &loaded, &adjusted, &summary, main_model,
+        )?;
+        out::commit(outputs)?;
+    }
     if flags.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
-    if adjusted.report.termination == Termination::Failed || !adjusted.report.final_cost.is_finite()
-    {
+    if failed {
         return Err(anyhow::Error::new(SolveFailed(format!(
             "solve failed: {}",
             adjusted.report.message
@@ -277,9 +305,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--output`, `--tum`, `--points`.
-fn write_outputs(
+/// The declared `--output`, `--tum`, `--points`.
+struct Slots {
+    output: Option<Slot>,
+    tum: Option<Slot>,
+    points: Option<Slot>,
+}
+
+/// Stages `--output`, `--tum`, `--points`.
+fn stage_outputs(
     args: &Args,
+    outputs: &Outputs,
+    slots: &Slots,
     loaded: &ba_spline::adjust::Loaded,
     adjusted: &ba_spline::adjust::Adjusted,
     summary: &Value,
@@ -291,20 +328,25 @@ fn write_outputs(
         Some(rate) => Some((rate, output::sampled_poses(data, trajectory, Some(rate))?)),
         None => None,
     };
-    if let Some(path) = &args.solve.output {
+    if let Some(slot) = slots.output {
         let samples = samples.as_ref().map(|(r, p)| (*r, p.as_slice()));
         let doc = output::trajectory_value(loaded, adjusted, samples, summary.clone())?;
-        output::write_trajectory(path, &doc)?;
+        out::stage(outputs, slot, to_pretty_string(&doc).as_bytes())?;
     }
-    if let Some(path) = &t.tum {
+    if let Some(slot) = slots.tum {
         let poses = match &samples {
             Some((_, p)) => p,
             None => &output::sampled_poses(data, trajectory, None)?,
         };
-        output::write_tum(path, poses, model.name())?;
+        out::stage(
+            outputs,
+            slot,
+            output::tum_text(poses, model.name()).as_bytes(),
+        )?;
     }
-    if let Some(path) = &t.points {
-        output::write_points(path, loaded, adjusted)?;
+    if let Some(slot) = slots.points {
+        let cloud = output::points_cloud(loaded, adjusted)?;
+        out::stage(outputs, slot, points::to_string(&cloud)?.as_bytes())?;
     }
     Ok(())
 }

@@ -40,7 +40,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use ba_core::camera::CameraModel;
 use ba_core::io::calibration::{self, Calibration};
-use ba_core::io::{atomic, json as bjson, observations};
+use ba_core::io::commit::{Outputs, Slot};
+use ba_core::io::{json as bjson, observations};
 use ba_core::reconstruct::Rig;
 use ba_core::undistort::observations::{
     CameraPlan, UndistortOptions, cameras_report, coordinates, failures_value, new_cameras_value,
@@ -48,6 +49,8 @@ use ba_core::undistort::observations::{
 };
 use ba_core::undistort::{self};
 use serde_json::{Value, json};
+
+use super::outputs as out;
 
 fn unit_interval(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -113,35 +116,67 @@ impl Args {
 
 /// Runs `bacal undistort`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // Every destination is checked before the work; nothing is written unless it succeeds.
+    let mut outputs = Outputs::new();
+    for p in [
+        Some(&args.calibration),
+        args.points.as_ref(),
+        args.image.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        outputs.input(p);
+    }
+    let slots = Slots {
+        output: out::declare(&mut outputs, "--output", &args.output)?,
+        new_camera: out::declare_opt(&mut outputs, "--new-camera", args.new_camera.as_deref())?,
+    };
     let cal = calibration::read_file(&args.calibration)
         .with_context(|| format!("reading calibration {}", args.calibration.display()))?;
     let rig = Rig::from_calibration(&cal)
         .with_context(|| format!("in calibration {}", args.calibration.display()))?;
     let report = match (&args.points, &args.image) {
-        (Some(points), _) => run_points(&args, points, &cal, &rig)?,
-        (None, Some(image)) => run_image(&args, image, &cal, &rig)?,
+        (Some(points), _) => run_points(&args, points, &cal, &rig, &outputs, &slots)?,
+        (None, Some(image)) => run_image(&args, image, &cal, &rig, &outputs, &slots)?,
         (None, None) => anyhow::bail!("give --points OBS.json or --image FILE"),
     };
+    out::commit(outputs)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
     Ok(())
 }
 
-/// Writes the new cameras (`--new-camera`).
-fn write_new_cameras(
-    path: &Path,
+/// The declared `--output` and `--new-camera`.
+struct Slots {
+    output: Slot,
+    new_camera: Option<Slot>,
+}
+
+/// Stages the new cameras (`--new-camera`).
+fn stage_new_cameras(
+    outputs: &Outputs,
+    slots: &Slots,
     cal: &Calibration,
     rig: &Rig,
     plans: &[CameraPlan],
 ) -> anyhow::Result<()> {
-    let value = new_cameras_value(cal, rig, plans)?;
-    atomic::write_atomic(path, bjson::to_pretty_string(&value).as_bytes())
-        .with_context(|| format!("writing {}", path.display()))?;
+    if let Some(slot) = slots.new_camera {
+        let value = new_cameras_value(cal, rig, plans)?;
+        out::stage(outputs, slot, bjson::to_pretty_string(&value).as_bytes())?;
+    }
     Ok(())
 }
 
-fn run_points(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::Result<Value> {
+fn run_points(
+    args: &Args,
+    path: &Path,
+    cal: &Calibration,
+    rig: &Rig,
+    outputs: &Outputs,
+    slots: &Slots,
+) -> anyhow::Result<Value> {
     let obs = observations::read_file(path)
         .with_context(|| format!("reading observations {}", path.display()))?;
     let options = args.options();
@@ -154,11 +189,12 @@ fn run_points(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow:
         &options,
     )?;
     let value = observations_value(&u, &args.calibration.display().to_string(), &options)?;
-    atomic::write_atomic(&args.output, bjson::to_pretty_string(&value).as_bytes())
-        .with_context(|| format!("writing {}", args.output.display()))?;
-    if let Some(nc) = &args.new_camera {
-        write_new_cameras(nc, cal, rig, &u.plans)?;
-    }
+    out::stage(
+        outputs,
+        slots.output,
+        bjson::to_pretty_string(&value).as_bytes(),
+    )?;
+    stage_new_cameras(outputs, slots, cal, rig, &u.plans)?;
 
     let (total, failures, coordinates) = (u.points, &u.failures, coordinates(&options));
     eprintln!(
@@ -206,7 +242,14 @@ fn run_points(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow:
     }))
 }
 
-fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::Result<Value> {
+fn run_image(
+    args: &Args,
+    path: &Path,
+    cal: &Calibration,
+    rig: &Rig,
+    outputs: &Outputs,
+    slots: &Slots,
+) -> anyhow::Result<Value> {
     let name = match &args.camera {
         Some(n) => n.clone(),
         None if rig.cameras.len() == 1 => rig.cameras[0].name.clone(),
@@ -240,12 +283,9 @@ fn run_image(args: &Args, path: &Path, cal: &Calibration, rig: &Rig) -> anyhow::
     let mut bytes = std::io::Cursor::new(Vec::new());
     out.write_to(&mut bytes, format)
         .with_context(|| format!("encoding {}", args.output.display()))?;
-    atomic::write_atomic(&args.output, bytes.get_ref())
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    out::stage(outputs, slots.output, bytes.get_ref())?;
     let plans = [plan];
-    if let Some(nc) = &args.new_camera {
-        write_new_cameras(nc, cal, rig, &plans)?;
-    }
+    stage_new_cameras(outputs, slots, cal, rig, &plans)?;
     let valid = map.valid_count();
     let k = plans[0].new.camera.params();
     eprintln!(

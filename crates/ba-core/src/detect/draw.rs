@@ -144,10 +144,6 @@ pub fn write_debug_images(
     dir: &Path,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<Vec<PathBuf>> {
-    let row_len = match &set.board.kind {
-        BoardKind::Chessboard { cols, .. } => *cols,
-        BoardKind::AprilGrid(g) => 2 * g.cols,
-    };
     let names: Vec<&str> = set
         .observations
         .cameras
@@ -158,11 +154,35 @@ pub fn write_debug_images(
         let sub = dir.join(name);
         std::fs::create_dir_all(&sub).map_err(|e| Error::io(&sub, e))?;
     }
+    let sink = |_: usize, out: &Path, bytes: &[u8]| write_atomic(out, bytes);
+    render_debug_images(set, dir, &sink, progress)
+}
+
+/// Renders the debug image of every image of `set` (PNG bytes, in parallel) and hands each to
+/// `sink(index of the image in set.images, its debug_image_path, bytes)`, which writes it (or
+/// stages it, as the CLI does); returns the paths. `progress` is called after each.
+pub fn render_debug_images(
+    set: &DetectedSet,
+    dir: &Path,
+    sink: &(dyn Fn(usize, &Path, &[u8]) -> Result<()> + Sync),
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<Vec<PathBuf>> {
+    let row_len = match &set.board.kind {
+        BoardKind::Chessboard { cols, .. } => *cols,
+        BoardKind::AprilGrid(g) => 2 * g.cols,
+    };
+    let names: Vec<&str> = set
+        .observations
+        .cameras
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect();
     let done = AtomicUsize::new(0);
     let total = set.images.len();
     set.images
         .par_iter()
-        .map(|r| {
+        .enumerate()
+        .map(|(index, r)| {
             let image = read_gray(&r.path).map_err(|e| Error::Invalid(e.to_string()))?;
             let points = match &r.outcome {
                 Outcome::Found(p) => Some(p.as_slice()),
@@ -177,7 +197,7 @@ pub fn write_debug_images(
                 )
                 .map_err(|e| Error::Invalid(format!("encoding a debug image: {e}")))?;
             let out = debug_image_path(dir, names[r.camera], &r.path);
-            write_atomic(&out, &bytes)?;
+            sink(index, &out, &bytes)?;
             progress(Progress {
                 done: done.fetch_add(1, Ordering::Relaxed) + 1,
                 total,

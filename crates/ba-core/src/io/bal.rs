@@ -449,19 +449,24 @@ fn write_text(out: &mut Vec<u8>, problem: &BalProblem) -> std::io::Result<()> {
 
 /// Writes `problem` to `path` atomically, bzip2-compressed when the name ends in `.bz2`.
 pub fn write_file(path: &Path, problem: &BalProblem) -> Result<()> {
+    write_atomic(path, &to_file_bytes(path, problem)?)
+}
+
+/// The bytes [`write_file`] writes to `path`: BAL text, bzip2-compressed when the name ends in
+/// `.bz2`.
+pub fn to_file_bytes(path: &Path, problem: &BalProblem) -> Result<Vec<u8>> {
     let text = to_text(problem)?;
     if has_bz2_extension(path) {
         let mut encoder = bzip2::write::BzEncoder::new(
             Vec::with_capacity(text.len() / 4),
             bzip2::Compression::default(),
         );
-        let compressed = encoder
+        encoder
             .write_all(&text)
             .and_then(|()| encoder.finish())
-            .map_err(|e| Error::io(path, e))?;
-        write_atomic(path, &compressed)
+            .map_err(|e| Error::io(path, e))
     } else {
-        write_atomic(path, &text)
+        Ok(text)
     }
 }
 

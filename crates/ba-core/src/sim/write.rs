@@ -41,30 +41,36 @@ pub const TRUTH_FORMAT: &str = "bacal.truth/1";
 /// Writes the scene's files into `dir` and returns their paths.
 pub fn write_scene(scene: &Scene, dir: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
-    let obs_path = dir.join("observations.json");
-    observations::write_file(&obs_path, &to_observations(scene))?;
-    written.push(obs_path);
-
-    let truth_path = dir.join("truth.json");
-    let truth = truth_value(scene, None)?;
-    write_atomic(&truth_path, to_pretty_string(&truth).as_bytes())?;
-    written.push(truth_path);
-
-    if let Some(initial) = &scene.initial {
-        let initial_path = dir.join("initial.json");
-        let value = truth_value(scene, Some(initial))?;
-        write_atomic(&initial_path, to_pretty_string(&value).as_bytes())?;
-        written.push(initial_path);
-    }
-    if scene.preset == "sfm" {
-        let problem_path = dir.join("problem.bal");
-        bal::write_file(&problem_path, &to_bal(scene, true)?)?;
-        written.push(problem_path);
-        let truth_bal = dir.join("truth.bal");
-        bal::write_file(&truth_bal, &to_bal(scene, false)?)?;
-        written.push(truth_bal);
+    for (name, bytes) in scene_files(scene)? {
+        let path = dir.join(name);
+        write_atomic(&path, &bytes)?;
+        written.push(path);
     }
     Ok(written)
+}
+
+/// The files of a scene, by name, and their bytes: `observations.json`, `truth.json`,
+/// `initial.json` (scenes with a perturbed start), `problem.bal` and `truth.bal` (`sfm`).
+pub fn scene_files(scene: &Scene) -> Result<Vec<(&'static str, Vec<u8>)>> {
+    let mut files = vec![
+        (
+            "observations.json",
+            observations::to_string(&to_observations(scene))?.into_bytes(),
+        ),
+        (
+            "truth.json",
+            to_pretty_string(&truth_value(scene, None)?).into_bytes(),
+        ),
+    ];
+    if let Some(initial) = &scene.initial {
+        let value = truth_value(scene, Some(initial))?;
+        files.push(("initial.json", to_pretty_string(&value).into_bytes()));
+    }
+    if scene.preset == "sfm" {
+        files.push(("problem.bal", bal::to_text(&to_bal(scene, true)?)?));
+        files.push(("truth.bal", bal::to_text(&to_bal(scene, false)?)?));
+    }
+    Ok(files)
 }
 
 /// The scene's observations as a `bacal.observations/1` document.

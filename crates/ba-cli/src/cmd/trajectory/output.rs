@@ -7,13 +7,11 @@
 //! are comments.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
 use anyhow::Context;
 use ba_core::geometry::Pose;
-use ba_core::io::atomic::write_atomic;
-use ba_core::io::json::{number, numbers, to_pretty_string};
-use ba_core::io::points::{PointCloud, ReconstructedPoint, write_file as write_points_file};
+use ba_core::io::json::{number, numbers};
+use ba_core::io::points::{PointCloud, ReconstructedPoint};
 use ba_core::io::pose;
 use ba_spline::adjust::{Adjusted, MovingCamera, Trajectory};
 use ba_spline::knots::UniformKnots;
@@ -96,12 +94,6 @@ pub fn tum_text(poses: &[TimedPose], model: &str) -> String {
         );
     }
     s
-}
-
-/// Writes the TUM file.
-pub fn write_tum(path: &Path, poses: &[TimedPose], model: &str) -> anyhow::Result<()> {
-    write_atomic(path, tum_text(poses, model).as_bytes())?;
-    Ok(())
 }
 
 /// `[{"time": t_k, key: value(item_k)}]` for controls on `knots`, `t_k` the time of control
@@ -256,15 +248,9 @@ pub fn trajectory_value(
     Ok(Value::Object(root))
 }
 
-/// Writes the trajectory document.
-pub fn write_trajectory(path: &Path, value: &Value) -> anyhow::Result<()> {
-    write_atomic(path, to_pretty_string(value).as_bytes())?;
-    Ok(())
-}
-
-/// Writes the adjusted points as `bacal.points/1` in the world frame, with each point's RMS and
+/// The adjusted points as `bacal.points/1` in the world frame, with each point's RMS and
 /// number of views.
-pub fn write_points(path: &Path, loaded: &Loaded, adjusted: &Adjusted) -> anyhow::Result<()> {
+pub fn points_cloud(loaded: &Loaded, adjusted: &Adjusted) -> anyhow::Result<PointCloud> {
     let data = &loaded.data;
     let per_point = adjusted.solution.per_point_reprojection(data)?;
     let points = data
@@ -284,13 +270,9 @@ pub fn write_points(path: &Path, loaded: &Loaded, adjusted: &Adjusted) -> anyhow
             })
         })
         .collect();
-    write_points_file(
-        path,
-        &PointCloud {
-            units: loaded.units.clone(),
-            frame: "world".into(),
-            points,
-        },
-    )?;
-    Ok(())
+    Ok(PointCloud {
+        units: loaded.units.clone(),
+        frame: "world".into(),
+        points,
+    })
 }
