@@ -3,6 +3,7 @@
 
 mod adjust;
 mod calibrate;
+mod commit;
 mod detect;
 mod reconstruct;
 mod simulate;

@@ -202,9 +202,9 @@ pub fn declare_debug(
     for c in &inputs.cameras {
         for img in &c.images {
             let p = debug_image_path(dir, &c.name, img);
-            if !slots.contains_key(&p) {
-                let slot = out::declare_creating_dirs(outputs, "--debug-images", &p)?;
-                slots.insert(p, (slot, img.clone()));
+            if let std::collections::hash_map::Entry::Vacant(e) = slots.entry(p) {
+                let slot = out::declare_creating_dirs(outputs, "--debug-images", e.key())?;
+                e.insert((slot, img.clone()));
             }
         }
     }

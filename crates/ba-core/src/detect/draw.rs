@@ -158,13 +158,17 @@ pub fn write_debug_images(
     render_debug_images(set, dir, &sink, progress)
 }
 
+/// Where [`render_debug_images`] hands each debug image: `(index in set.images, path, PNG
+/// bytes)`.
+pub type DebugSink<'a> = dyn Fn(usize, &Path, &[u8]) -> Result<()> + Sync + 'a;
+
 /// Renders the debug image of every image of `set` (PNG bytes, in parallel) and hands each to
 /// `sink(index of the image in set.images, its debug_image_path, bytes)`, which writes it (or
 /// stages it, as the CLI does); returns the paths. `progress` is called after each.
 pub fn render_debug_images(
     set: &DetectedSet,
     dir: &Path,
-    sink: &(dyn Fn(usize, &Path, &[u8]) -> Result<()> + Sync),
+    sink: &DebugSink<'_>,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<Vec<PathBuf>> {
     let row_len = match &set.board.kind {
