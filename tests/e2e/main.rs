@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 mod adjust;
+mod bad_input;
 mod calibrate;
 mod commit;
 mod detect;

@@ -212,6 +212,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .map_err(|e| e.during(format!("reading {}", args.problem.display())))?;
     let data = &loaded.data;
     data.validate()?;
+    if let Some(rate) = t.rate {
+        output::check_rate(data, rate)?;
+    }
     let truth = t
         .truth
         .as_deref()

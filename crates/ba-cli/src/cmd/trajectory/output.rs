@@ -31,6 +31,35 @@ pub struct TimedPose {
     pub cam_from_world: Pose,
 }
 
+/// Checks the number of samples of `duration_s` seconds at `rate` Hz against the memory budget
+/// ([`ba_core::limits`]): a pose (64 bytes), its TUM line and its JSON value, ~500 bytes a
+/// sample (measured).
+fn check_samples(duration_s: f64, rate: f64) -> Result<(), ba_core::Error> {
+    let span = duration_s * rate + 1e-9;
+    ba_core::limits::check(
+        format!("samples of {duration_s:.6e} s at {rate:e} Hz"),
+        if span < 1.8e19 {
+            span as u64 + 1
+        } else {
+            u64::MAX
+        },
+        512,
+    )
+    .map_err(|e| ba_core::Error::invalid_argument("--rate", e.to_string()))
+}
+
+/// Checks `--rate` against the time range of all frames before any solve.
+pub fn check_rate(data: &MovingCamera, rate: f64) -> Result<(), ba_core::Error> {
+    let times = data.frames.iter().filter_map(|f| f.time_s);
+    let (lo, hi) = times.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+        (lo.min(t), hi.max(t))
+    });
+    if hi >= lo {
+        check_samples(hi - lo, rate)?;
+    }
+    Ok(())
+}
+
 /// The poses at `rate_hz` over the time range of the estimated frames (from the first, every
 /// `1/rate` s, up to the last), or at the frame times (estimated frames only) without a rate.
 /// Errors when a frame has no time.
@@ -66,17 +95,7 @@ pub fn sampled_poses(
     };
     let (first, last) = (first.time_s, last.time_s);
     let span = (last - first) * rate + 1e-9;
-    // A pose (64 bytes), its TUM line and its JSON value: ~500 bytes a sample (measured).
-    ba_core::limits::check(
-        format!("samples of {:.6e} s at {rate:e} Hz", last - first),
-        if span < 1.8e19 {
-            span as u64 + 1
-        } else {
-            u64::MAX
-        },
-        512,
-    )
-    .map_err(|e| ba_core::Error::invalid_argument("--rate", e.to_string()))?;
+    check_samples(last - first, rate)?;
     let n = span.floor() as usize + 1;
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
