@@ -392,4 +392,4 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<LibmvProblem> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -17,3 +17,6 @@ pub mod points;
 pub mod pose;
 pub mod summary;
 pub mod truth;
+
+#[cfg(test)]
+mod fuzz;

@@ -82,8 +82,13 @@ pub fn read_camera(node: &Node<'_, '_>) -> Result<Camera> {
 
 /// Reads a `bacal.truth/1` or `bacal.trajectory/1` document.
 pub fn read_file(path: &Path) -> Result<Truth> {
-    let text = json::read_text(path)?;
-    let value = json::parse(&text, path)?;
+    read_str(&json::read_text(path)?, path)
+}
+
+/// Reads a `bacal.truth/1` or `bacal.trajectory/1` document from text; `path` names it in
+/// errors.
+pub fn read_str(text: &str, path: &Path) -> Result<Truth> {
+    let value = json::parse(text, path)?;
     let root = Node::root(&value, path);
     let format = root.req_str("format")?;
     if !(format.starts_with("bacal.truth/1") || format.starts_with("bacal.trajectory/1")) {

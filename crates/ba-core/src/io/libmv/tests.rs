@@ -97,7 +97,7 @@ fn projection_applies_brown_distortion() {
 }
 
 /// Builds a tiny problem: one camera, one point, one marker.
-fn tiny(big_endian: bool) -> Vec<u8> {
+pub(crate) fn tiny(big_endian: bool) -> Vec<u8> {
     let mut b = vec![if big_endian { b'V' } else { b'v' }, b'P'];
     let f = |b: &mut Vec<u8>, x: f32| {
         b.extend(if big_endian {
