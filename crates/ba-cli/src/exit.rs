@@ -4,7 +4,7 @@
 //! | --- | --- |
 //! | 0 | success (also a broken pipe on stdout: the reader stopped reading) |
 //! | 1 | the job ran on usable input and failed: a rank-deficient or numerically failed solve, a solve that terminated as failed, no usable result (every point failed, no view usable), a failed gate (`--check-jacobian`), views that are each usable but together do not determine a camera |
-//! | 2 | bad input: the data or flags cannot be used as given — a file that cannot be read or parsed, a missing or out-of-range field, an invalid flag or intrinsic, a degenerate view or point set (too few, collinear points), an input the command does not take; clap's usage errors are 2 too |
+//! | 2 | bad input: the data or flags cannot be used as given — a file that cannot be read or parsed, a missing or out-of-range field, an invalid flag or intrinsic, a size beyond the memory budget (`ba_core::limits`, `--max-memory`), a degenerate view or point set (too few, collinear points), an input the command does not take; clap's usage errors are 2 too |
 //!
 //! The rule is [`ba_core::Error::is_bad_input`] for library errors, the same in every command;
 //! [`SolveFailed`] marks the CLI's own job failures; any other error (I/O of the CLI, messages
