@@ -237,19 +237,6 @@ pub fn from_value(value: &Value, file: &Path) -> Result<Calibration> {
     })
 }
 
-/// The parameter names of the built-in model `model`, to tell a missing intrinsic from a name
-/// the model does not have (`None` for a model this reader does not know).
-fn model_param_names(model: &str) -> Option<&'static [&'static str]> {
-    use crate::camera::{Bal, Brown, CameraModel, Photogrammetric, Pinhole};
-    Some(match model {
-        "pinhole" => &<Pinhole as CameraModel<4>>::PARAM_NAMES,
-        "brown" => &<Brown as CameraModel<9>>::PARAM_NAMES,
-        "photogrammetric" => &<Photogrammetric as CameraModel<8>>::PARAM_NAMES,
-        "bal" => &<Bal as CameraModel<3>>::PARAM_NAMES,
-        _ => return None,
-    })
-}
-
 fn read_camera(index: usize, name: &str, c: &Node<'_, '_>) -> Result<CalibratedCamera> {
     let positive = |key: &str| -> Result<u32> {
         let n = c.req(key, "a positive integer")?;
@@ -266,7 +253,9 @@ fn read_camera(index: usize, name: &str, c: &Node<'_, '_>) -> Result<CalibratedC
     let model = c
         .get("model")?
         .and_then(|m| m.str().ok().map(str::to_owned));
-    let model_params = model.as_deref().and_then(model_param_names);
+    let model_params = model
+        .as_deref()
+        .and_then(crate::reconstruct::rig::model_param_names);
     // A name in `std` or `fixed` that the model has but `intrinsics` lacks: the intrinsic is
     // what is missing, and the error names it there.
     let not_an_intrinsic = |n: &Node<'_, '_>, p: &str| {

@@ -180,7 +180,11 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn error(&self, at: usize, msg: impl std::fmt::Display) -> Error {
-        Error::Invalid(format!("{}: byte {at}: {msg}", self.path.display()))
+        Error::Field {
+            path: self.path.to_path_buf(),
+            field: format!("byte {at}"),
+            msg: msg.to_string(),
+        }
     }
 
     fn take4(&mut self, what: &dyn Fn() -> String) -> Result<[u8; 4]> {

@@ -135,10 +135,13 @@ pub fn camera_map(obs: &Observations, rig: &Rig) -> Result<Vec<usize>> {
             Some(k) => {
                 let cam = &rig.cameras[k];
                 if (cam.width, cam.height) != (spec.width, spec.height) {
-                    return Err(Error::Invalid(format!(
-                        "camera `{}`: the observations' images are {}×{} pixels but the calibration's are {}×{}",
-                        spec.name, spec.width, spec.height, cam.width, cam.height
-                    )));
+                    return Err(Error::invalid_argument(
+                        format!("camera `{}`", spec.name),
+                        format!(
+                            "the observations' images are {}×{} pixels but the calibration's are {}×{}",
+                            spec.width, spec.height, cam.width, cam.height
+                        ),
+                    ));
                 }
                 out.push(k);
             }

@@ -76,12 +76,14 @@ pub fn model_param_names(model: &str) -> Option<&'static [&'static str]> {
 /// parameter names (every one present, no other) and `pixel_size` taken from `constants`.
 pub fn camera_from_calibration(c: &CalibratedCamera) -> Result<Camera> {
     let names = model_param_names(&c.model).ok_or_else(|| {
-        Error::Invalid(format!(
-            "camera `{}`: unknown model `{}` (expected one of {})",
-            c.name,
-            c.model,
-            crate::camera::dynamic::MODEL_NAMES.join(", ")
-        ))
+        Error::invalid_argument(
+            format!("camera `{}`", c.name),
+            format!(
+                "unknown model `{}` (expected one of {})",
+                c.model,
+                crate::camera::dynamic::MODEL_NAMES.join(", ")
+            ),
+        )
     })?;
     let missing: Vec<&str> = names
         .iter()
@@ -95,14 +97,15 @@ pub fn camera_from_calibration(c: &CalibratedCamera) -> Result<Camera> {
         .filter(|k| !names.contains(k))
         .collect();
     if !missing.is_empty() || !unknown.is_empty() {
-        return Err(Error::Invalid(format!(
-            "camera `{}` ({}): intrinsics must be exactly {}; missing [{}], unknown [{}]",
-            c.name,
-            c.model,
-            names.join(", "),
-            missing.join(", "),
-            unknown.join(", ")
-        )));
+        return Err(Error::invalid_argument(
+            format!("camera `{}` ({})", c.name, c.model),
+            format!(
+                "intrinsics must be exactly {}; missing [{}], unknown [{}]",
+                names.join(", "),
+                missing.join(", "),
+                unknown.join(", ")
+            ),
+        ));
     }
     let params: Vec<f64> = names.iter().map(|n| c.intrinsics[*n]).collect();
     Camera::from_name_and_params(
@@ -112,7 +115,7 @@ pub fn camera_from_calibration(c: &CalibratedCamera) -> Result<Camera> {
         c.height,
         c.constants.get("pixel_size").copied(),
     )
-    .map_err(|e| Error::Invalid(format!("camera `{}`: {e}", c.name)))
+    .map_err(|e| e.during(format!("camera `{}`", c.name)))
 }
 
 impl Rig {

@@ -92,7 +92,10 @@ impl Loss {
         let (name, scale) = match text.split_once(':') {
             Some((n, s)) => {
                 let scale = s.trim().parse::<f64>().map_err(|_| {
-                    Error::Invalid(format!("loss `{text}`: scale `{s}` is not a number"))
+                    Error::invalid_argument(
+                        format!("loss `{text}`"),
+                        format!("scale `{s}` is not a number"),
+                    )
                 })?;
                 (n.trim(), scale)
             }

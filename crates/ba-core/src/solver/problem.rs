@@ -166,7 +166,7 @@ impl Problem {
         let name = name.into();
         manifold
             .validate(values)
-            .map_err(|msg| Error::Invalid(format!("block `{name}`: {msg}")))?;
+            .map_err(|msg| Error::invalid_argument(format!("block `{name}`"), msg))?;
         let id = BlockId(u32::try_from(self.blocks.len()).map_err(|_| too_many("blocks"))?);
         let tangent = manifold.tangent_dim(values.len());
         self.blocks.push(BlockInfo {
@@ -297,10 +297,13 @@ impl Problem {
             for &c in &coords[1..] {
                 if let Some(a) = ambient_of(c) {
                     if values[a] != values[first] {
-                        return Err(Error::Invalid(format!(
-                            "block `{}`: tied coordinates {} and {c} start at different values",
-                            b.name, coords[0]
-                        )));
+                        return Err(Error::invalid_argument(
+                            format!("block `{}`", b.name),
+                            format!(
+                                "tied coordinates {} and {c} start at different values",
+                                coords[0]
+                            ),
+                        ));
                     }
                 }
             }
@@ -328,7 +331,7 @@ impl Problem {
         }
         b.manifold
             .validate(values)
-            .map_err(|msg| Error::Invalid(format!("block `{}`: {msg}", b.name)))?;
+            .map_err(|msg| Error::invalid_argument(format!("block `{}`", b.name), msg))?;
         let (o, n) = (b.offset, b.ambient);
         self.values[o..o + n].copy_from_slice(values);
         Ok(())

@@ -82,16 +82,15 @@ pub fn to_value(obs: &Observations) -> Result<Value> {
             let what = || format!("frame \"{}\", view {j}", f.id);
             let mut vm = Map::new();
             let camera = obs.cameras.get(v.camera.index()).ok_or_else(|| {
-                Error::Invalid(format!(
-                    "{}: camera index {} does not exist",
+                Error::invalid_argument(
                     what(),
-                    v.camera.0
-                ))
+                    format!("camera index {} does not exist", v.camera.0),
+                )
             })?;
             vm.insert("camera".into(), camera.name.as_str().into());
             if let Some(t) = v.target {
                 let target = obs.targets.get(t.index()).ok_or_else(|| {
-                    Error::Invalid(format!("{}: target index {} does not exist", what(), t.0))
+                    Error::invalid_argument(what(), format!("target index {} does not exist", t.0))
                 })?;
                 vm.insert("target".into(), target.name.as_str().into());
             }
