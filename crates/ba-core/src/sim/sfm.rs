@@ -85,11 +85,54 @@ pub(super) fn generate(
     // Neighbouring cameras are at most 8° apart in bearing so that their views overlap: few
     // cameras cover an arc of the ring, 45 or more the whole ring.
     let span = (o.cameras as f64 * CAMERA_SPACING_RAD).min(std::f64::consts::TAU);
-    let mut cameras = Vec::with_capacity(o.cameras);
-    let mut poses = Vec::with_capacity(o.cameras);
-    let mut bearings = Vec::with_capacity(o.cameras);
-    for i in 0..o.cameras {
-        let bearing = span * i as f64 / o.cameras as f64;
+    let (cameras, poses, bearings) = ring(o.cameras, span, rng)?;
+    let (points, views) = place_points(o, options, span, &cameras, &poses, &bearings, rng)?;
+
+    let initial = perturb(&cameras, &poses, &points, rng)?;
+    let frames = poses
+        .iter()
+        .zip(views)
+        .enumerate()
+        .map(|(c, (pose, points))| SimFrame {
+            id: format!("{c:04}"),
+            time: None,
+            rig_from_world: *pose,
+            views: vec![SimView {
+                camera: c,
+                target: 0,
+                points,
+            }],
+        })
+        .collect();
+    Ok(Scene {
+        preset: "sfm",
+        seed: options.seed,
+        noise_px: options.noise_px,
+        units: "m".into(),
+        targets: vec![SimTarget::Static {
+            name: "scene".into(),
+        }],
+        cameras,
+        frames,
+        points,
+        initial: Some(initial),
+    })
+}
+
+/// `n` BAL cameras on a ring of radius ≈ 10 m over the arc `span`, looking outwards (yaw
+/// ±5°, pitch ±3°), with random focal lengths and radial terms; also their poses and
+/// bearings.
+#[allow(clippy::type_complexity)]
+fn ring(
+    n: usize,
+    span: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<SimCamera>, Vec<Pose>, Vec<f64>)> {
+    let mut cameras = Vec::with_capacity(n);
+    let mut poses = Vec::with_capacity(n);
+    let mut bearings = Vec::with_capacity(n);
+    for i in 0..n {
+        let bearing = span * i as f64 / n as f64;
         let radius = 10.0 + uniform(rng, -0.2, 0.2);
         let center = Vector3::new(
             radius * bearing.cos(),
@@ -122,6 +165,22 @@ pub(super) fn generate(
         bearings.push(bearing);
     }
 
+    Ok((cameras, poses, bearings))
+}
+
+/// `o.points` points on a ring of radius 15–25 m, each drawn until at least two cameras see
+/// it, and its noisy observations in 2 to `o.max_views` of the cameras nearest in bearing;
+/// also each camera's observations.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn place_points(
+    o: &SfmOptions,
+    options: &SimOptions,
+    span: f64,
+    cameras: &[SimCamera],
+    poses: &[Pose],
+    bearings: &[f64],
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<(u32, Vector3<f64>)>, Vec<Vec<(u32, Vector2<f64>)>>)> {
     let mut points = Vec::with_capacity(o.points);
     let mut views: Vec<Vec<(u32, Vector2<f64>)>> = vec![Vec::new(); o.cameras];
     let mut seen: Vec<(usize, Vector2<f64>)> = Vec::new();
@@ -168,35 +227,7 @@ pub(super) fn generate(
         }
     }
 
-    let initial = perturb(&cameras, &poses, &points, rng)?;
-    let frames = poses
-        .iter()
-        .zip(views)
-        .enumerate()
-        .map(|(c, (pose, points))| SimFrame {
-            id: format!("{c:04}"),
-            time: None,
-            rig_from_world: *pose,
-            views: vec![SimView {
-                camera: c,
-                target: 0,
-                points,
-            }],
-        })
-        .collect();
-    Ok(Scene {
-        preset: "sfm",
-        seed: options.seed,
-        noise_px: options.noise_px,
-        units: "m".into(),
-        targets: vec![SimTarget::Static {
-            name: "scene".into(),
-        }],
-        cameras,
-        frames,
-        points,
-        initial: Some(initial),
-    })
+    Ok((points, views))
 }
 
 fn perturb(

@@ -20,7 +20,7 @@
 //! start     per-frame poses perturbed by 0.5° and 0.2 m (σ), points by 0.3 m (σ)
 //! ```
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
@@ -114,17 +114,7 @@ pub(super) fn generate(
     options: &SimOptions,
     rng: &mut ChaCha8Rng,
 ) -> Result<Scene> {
-    if o.frames < 2
-        || !(o.fps.is_finite() && o.fps > 0.0)
-        || o.points == 0
-        || !(0.0..0.5).contains(&o.time_jitter)
-        || !(0.0..SPEED_M_S).contains(&o.speed_variation_m_s)
-    {
-        return Err(Error::Invalid(format!(
-            "vehicle preset needs ≥ 2 frames, fps > 0, ≥ 1 point, 0 ≤ time-jitter < 0.5 and 0 ≤ speed-variation < {SPEED_M_S} m/s (got {} frames, fps {}, {} points, jitter {}, speed variation {})",
-            o.frames, o.fps, o.points, o.time_jitter, o.speed_variation_m_s
-        )));
-    }
+    check(o)?;
     let camera = SimCamera {
         name: "cam".into(),
         width: WIDTH,
@@ -140,93 +130,12 @@ pub(super) fn generate(
         exterior: None,
     };
     let length = distance(o.frames as f64 / o.fps, o.speed_variation_m_s) + 40.0;
-    let mut points = Vec::with_capacity(o.points);
-    for id in 0..o.points {
-        let (on_road, heading) = road(uniform(rng, -5.0, length));
-        let side = if uniform(rng, 0.0, 1.0) < 0.5 {
-            -1.0
-        } else {
-            1.0
-        };
-        let lateral = side * uniform(rng, 5.0, 25.0);
-        let normal = Vector3::new(-heading.sin(), heading.cos(), 0.0);
-        let mut p = on_road + normal * lateral;
-        p.z = uniform(rng, 0.0, 8.0);
-        points.push((id as u32, p));
-    }
-
-    let mut frames = Vec::with_capacity(o.frames);
-    let mut tracked: Vec<u32> = Vec::new();
-    for i in 0..o.frames {
-        let jitter = if o.time_jitter > 0.0 {
-            uniform(rng, -o.time_jitter, o.time_jitter)
-        } else {
-            0.0
-        };
-        let t = (i as f64 + if i == 0 { 0.0 } else { jitter }) / o.fps;
-        let pose = pose_at(t, o.speed_variation_m_s)?;
-        let visible: Vec<(u32, nalgebra::Vector2<f64>)> = points
-            .iter()
-            .filter(|(_, p)| (pose.transform_point(p)).z < MAX_RANGE_M)
-            .filter_map(|(id, p)| project_in_image(&camera, &pose, p, 2.0).map(|uv| (*id, uv)))
-            .collect();
-        let chosen: Vec<(u32, nalgebra::Vector2<f64>)> = if o.sparse {
-            let quota = if i % 11 == 5 {
-                1
-            } else if i % 7 == 3 {
-                2
-            } else {
-                o.sparse_points_per_frame
-            };
-            tracked.retain(|id| visible.iter().any(|(v, _)| v == id));
-            let mut fresh: Vec<u32> = visible
-                .iter()
-                .map(|(id, _)| *id)
-                .filter(|id| !tracked.contains(id))
-                .collect();
-            fresh.shuffle(rng);
-            while tracked.len() < o.sparse_points_per_frame {
-                match fresh.pop() {
-                    Some(id) => tracked.push(id),
-                    None => break,
-                }
-            }
-            // A starved frame observes only `quota` of the tracks; the others survive it.
-            visible
-                .into_iter()
-                .filter(|(id, _)| tracked[..quota.min(tracked.len())].contains(id))
-                .collect()
-        } else {
-            visible
-        };
-        let observed = chosen
-            .into_iter()
-            .map(|(id, uv)| (id, add_noise(uv, options.noise_px, rng)))
-            .collect();
-        frames.push(SimFrame {
-            id: format!("{i:04}"),
-            time: Some(t),
-            rig_from_world: pose,
-            views: vec![SimView {
-                camera: 0,
-                target: 0,
-                points: observed,
-            }],
-        });
-    }
-
+    let points = roadside_points(o.points, length, rng);
+    let frames = drive(o, options, &camera, &points, rng)?;
     let initial = InitialGuess {
         rig_from_world: frames
             .iter()
-            .map(|f| {
-                let dr = UnitQuaternion::from_scaled_axis(
-                    Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * 0.5_f64.to_radians(),
-                );
-                let rotation = dr * f.rig_from_world.rotation;
-                let center = f.rig_from_world.inverse().translation
-                    + Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * 0.2;
-                Pose::new(rotation, -(rotation * center))
-            })
+            .map(|f| perturbed_pose(&f.rig_from_world, rng))
             .collect(),
         cameras: vec![camera.camera],
         points: points
@@ -247,4 +156,137 @@ pub(super) fn generate(
         points,
         initial: Some(initial),
     })
+}
+
+/// The options' ranges.
+fn check(o: &VehicleOptions) -> Result<()> {
+    if o.frames < 2
+        || !(o.fps.is_finite() && o.fps > 0.0)
+        || o.points == 0
+        || !(0.0..0.5).contains(&o.time_jitter)
+        || !(0.0..SPEED_M_S).contains(&o.speed_variation_m_s)
+    {
+        return Err(Error::Invalid(format!(
+            "vehicle preset needs ≥ 2 frames, fps > 0, ≥ 1 point, 0 ≤ time-jitter < 0.5 and 0 ≤ speed-variation < {SPEED_M_S} m/s (got {} frames, fps {}, {} points, jitter {}, speed variation {})",
+            o.frames, o.fps, o.points, o.time_jitter, o.speed_variation_m_s
+        )));
+    }
+    Ok(())
+}
+
+/// `n` points beside the road over its first `length` metres, 5–25 m to either side and up
+/// to 8 m high.
+fn roadside_points(n: usize, length: f64, rng: &mut ChaCha8Rng) -> Vec<(u32, Vector3<f64>)> {
+    let mut points = Vec::with_capacity(n);
+    for id in 0..n {
+        let (on_road, heading) = road(uniform(rng, -5.0, length));
+        let side = if uniform(rng, 0.0, 1.0) < 0.5 {
+            -1.0
+        } else {
+            1.0
+        };
+        let lateral = side * uniform(rng, 5.0, 25.0);
+        let normal = Vector3::new(-heading.sin(), heading.cos(), 0.0);
+        let mut p = on_road + normal * lateral;
+        p.z = uniform(rng, 0.0, 8.0);
+        points.push((id as u32, p));
+    }
+    points
+}
+
+/// The frames of the drive: each frame's (jittered) time and pose, and the noisy
+/// observations of the points in range (all of them, or the tracked subset with
+/// `o.sparse`).
+fn drive(
+    o: &VehicleOptions,
+    options: &SimOptions,
+    camera: &SimCamera,
+    points: &[(u32, Vector3<f64>)],
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<SimFrame>> {
+    let mut frames = Vec::with_capacity(o.frames);
+    let mut tracked: Vec<u32> = Vec::new();
+    for i in 0..o.frames {
+        let jitter = if o.time_jitter > 0.0 {
+            uniform(rng, -o.time_jitter, o.time_jitter)
+        } else {
+            0.0
+        };
+        let t = (i as f64 + if i == 0 { 0.0 } else { jitter }) / o.fps;
+        let pose = pose_at(t, o.speed_variation_m_s)?;
+        let visible: Vec<(u32, Vector2<f64>)> = points
+            .iter()
+            .filter(|(_, p)| (pose.transform_point(p)).z < MAX_RANGE_M)
+            .filter_map(|(id, p)| project_in_image(camera, &pose, p, 2.0).map(|uv| (*id, uv)))
+            .collect();
+        let chosen = if o.sparse {
+            sparse_tracks(o, i, visible, &mut tracked, rng)
+        } else {
+            visible
+        };
+        let observed = chosen
+            .into_iter()
+            .map(|(id, uv)| (id, add_noise(uv, options.noise_px, rng)))
+            .collect();
+        frames.push(SimFrame {
+            id: format!("{i:04}"),
+            time: Some(t),
+            rig_from_world: pose,
+            views: vec![SimView {
+                camera: 0,
+                target: 0,
+                points: observed,
+            }],
+        });
+    }
+    Ok(frames)
+}
+
+/// The observations of frame `i` under `--sparse`: `tracked` keeps up to
+/// `o.sparse_points_per_frame` tracks alive (lost ones replaced by fresh visible points in
+/// random order); every 11th frame (from the 5th) observes one track and every 7th (from the
+/// 3rd) two, the others surviving it.
+fn sparse_tracks(
+    o: &VehicleOptions,
+    i: usize,
+    visible: Vec<(u32, Vector2<f64>)>,
+    tracked: &mut Vec<u32>,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(u32, Vector2<f64>)> {
+    let quota = if i % 11 == 5 {
+        1
+    } else if i % 7 == 3 {
+        2
+    } else {
+        o.sparse_points_per_frame
+    };
+    tracked.retain(|id| visible.iter().any(|(v, _)| v == id));
+    let mut fresh: Vec<u32> = visible
+        .iter()
+        .map(|(id, _)| *id)
+        .filter(|id| !tracked.contains(id))
+        .collect();
+    fresh.shuffle(rng);
+    while tracked.len() < o.sparse_points_per_frame {
+        match fresh.pop() {
+            Some(id) => tracked.push(id),
+            None => break,
+        }
+    }
+    visible
+        .into_iter()
+        .filter(|(id, _)| tracked[..quota.min(tracked.len())].contains(id))
+        .collect()
+}
+
+/// `pose` with its rotation perturbed by 0.5° and its centre by 0.2 m (per axis, Gaussian):
+/// the initial guess of a frame.
+fn perturbed_pose(pose: &Pose, rng: &mut ChaCha8Rng) -> Pose {
+    let dr = UnitQuaternion::from_scaled_axis(
+        Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * 0.5_f64.to_radians(),
+    );
+    let rotation = dr * pose.rotation;
+    let center =
+        pose.inverse().translation + Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * 0.2;
+    Pose::new(rotation, -(rotation * center))
 }

@@ -123,6 +123,66 @@ fn pose_values(q: &UnitQuaternion<f64>, t: &Vector3<f64>) -> [f64; 7] {
     [q.w, q.i, q.j, q.k, t.x, t.y, t.z]
 }
 
+/// Camera `i` of `n` on an arc of radius 3.5 m looking at the origin (`cam_from_world`).
+fn arc_pose(i: usize, n: usize) -> (UnitQuaternion<f64>, Vector3<f64>) {
+    let angle = -0.8 + 1.6 * i as f64 / (n.max(2) - 1) as f64;
+    let centre = Vector3::new(
+        3.5 * angle.sin(),
+        0.3 * (i as f64).cos(),
+        -3.5 * angle.cos(),
+    );
+    // Look at the origin: camera z axis towards −centre.
+    let z = (-centre).normalize();
+    let x = Vector3::y().cross(&z).normalize();
+    let y = z.cross(&x);
+    let r_cw = Matrix3::from_columns(&[x, y, z]).transpose();
+    (UnitQuaternion::from_matrix(&r_cw), -(r_cw * centre))
+}
+
+/// The pose perturbed by up to `scale` × 0.01 rad and `scale` × 0.05 m per axis.
+fn perturbed_pose(
+    scale: f64,
+    q: &UnitQuaternion<f64>,
+    t: &Vector3<f64>,
+    g: &mut impl Rng,
+) -> (UnitQuaternion<f64>, Vector3<f64>) {
+    let dq = UnitQuaternion::from_scaled_axis(
+        scale
+            * Vector3::new(
+                g.random_range(-0.01..0.01),
+                g.random_range(-0.01..0.01),
+                g.random_range(-0.01..0.01),
+            ),
+    );
+    let dt = scale
+        * Vector3::new(
+            g.random_range(-0.05..0.05),
+            g.random_range(-0.05..0.05),
+            g.random_range(-0.05..0.05),
+        );
+    (dq * q, t + dt)
+}
+
+/// Point `j` perturbed by up to `scale` × 0.1 per axis; point 0 fixes the scale, so its x
+/// stays at the truth.
+fn perturbed_point(scale: f64, j: usize, x: &Vector3<f64>, g: &mut impl Rng) -> Vector3<f64> {
+    if j == 0 {
+        x + scale * Vector3::new(0.0, g.random_range(-0.1..0.1), g.random_range(-0.1..0.1))
+    } else {
+        x + scale
+            * Vector3::new(
+                g.random_range(-0.1..0.1),
+                g.random_range(-0.1..0.1),
+                g.random_range(-0.1..0.1),
+            )
+    }
+}
+
+/// The pinhole projection with `k = [fx, fy, cx, cy]`.
+fn pinhole(k: &[f64; 4], pc: &Vector3<f64>) -> Vector2<f64> {
+    Vector2::new(k[0] * pc.x / pc.z + k[2], k[1] * pc.y / pc.z + k[3])
+}
+
 /// Cameras on an arc looking at points in a 2 m cube around the origin, 6 m away.
 fn scene(seed: u64, spec: &SceneSpec) -> Scene {
     let mut g = rng(seed);
@@ -147,37 +207,10 @@ fn scene(seed: u64, spec: &SceneSpec) -> Scene {
     let mut poses = Vec::new();
     let mut true_poses = Vec::new();
     for i in 0..spec.cameras {
-        let angle = -0.8 + 1.6 * i as f64 / (spec.cameras.max(2) - 1) as f64;
-        let centre = Vector3::new(
-            3.5 * angle.sin(),
-            0.3 * (i as f64).cos(),
-            -3.5 * angle.cos(),
-        );
-        // Look at the origin: camera z axis towards −centre.
-        let z = (-centre).normalize();
-        let x = Vector3::y().cross(&z).normalize();
-        let y = z.cross(&x);
-        let r_wc = Matrix3::from_columns(&[x, y, z]);
-        let r_cw = r_wc.transpose();
-        let q = UnitQuaternion::from_matrix(&r_cw);
-        let t = -(r_cw * centre);
+        let (q, t) = arc_pose(i, spec.cameras);
         true_poses.push((q, t));
         let (qi, ti) = if spec.perturb && i > 0 {
-            let dq = UnitQuaternion::from_scaled_axis(
-                spec.perturb_scale
-                    * Vector3::new(
-                        g.random_range(-0.01..0.01),
-                        g.random_range(-0.01..0.01),
-                        g.random_range(-0.01..0.01),
-                    ),
-            );
-            let dt = spec.perturb_scale
-                * Vector3::new(
-                    g.random_range(-0.05..0.05),
-                    g.random_range(-0.05..0.05),
-                    g.random_range(-0.05..0.05),
-                );
-            (dq * q, t + dt)
+            perturbed_pose(spec.perturb_scale, &q, &t, &mut g)
         } else {
             (q, t)
         };
@@ -206,17 +239,8 @@ fn scene(seed: u64, spec: &SceneSpec) -> Scene {
             g.random_range(-1.0..1.0),
         );
         true_points.push(x);
-        let xi = if spec.perturb && j == 0 {
-            // Point 0 fixes the scale: its x stays at the truth.
-            x + spec.perturb_scale
-                * Vector3::new(0.0, g.random_range(-0.1..0.1), g.random_range(-0.1..0.1))
-        } else if spec.perturb {
-            x + spec.perturb_scale
-                * Vector3::new(
-                    g.random_range(-0.1..0.1),
-                    g.random_range(-0.1..0.1),
-                    g.random_range(-0.1..0.1),
-                )
+        let xi = if spec.perturb {
+            perturbed_point(spec.perturb_scale, j, &x, &mut g)
         } else {
             x
         };
@@ -243,17 +267,10 @@ fn scene(seed: u64, spec: &SceneSpec) -> Scene {
             if !seen_by.contains(&i) {
                 continue;
             }
-            let pc = q * x + t;
-            let mut uv = Vector2::new(
-                k_true[0] * pc.x / pc.z + k_true[2],
-                k_true[1] * pc.y / pc.z + k_true[3],
-            );
+            let mut uv = pinhole(&k_true, &(q * x + t));
             uv += Vector2::new(noise.sample(&mut g), noise.sample(&mut g));
             if spec.noise_px == 0.0 {
-                uv = Vector2::new(
-                    k_true[0] * pc.x / pc.z + k_true[2],
-                    k_true[1] * pc.y / pc.z + k_true[3],
-                );
+                uv = pinhole(&k_true, &(q * x + t));
             }
             if g_out.random::<f64>() < spec.outlier_fraction {
                 let a = g_out.random_range(0.0..std::f64::consts::TAU);

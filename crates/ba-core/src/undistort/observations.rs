@@ -170,42 +170,15 @@ pub fn undistort_observations(
             let Some(k) = new_index(view.camera) else {
                 continue;
             };
-            let p = &plans[k];
-            let source = p.source(rig);
-            let new_k = p.new.camera.params();
-            let src_k = pinhole_part(&source.camera)
-                .map(|c| c.params())
-                .unwrap_or_else(|| new_k);
-            let scale = (new_k[0] * new_k[1]).sqrt() / (src_k[0] * src_k[1]).sqrt();
-            let mut points = Vec::with_capacity(view.points.len());
-            for pt in &view.points {
-                total += 1;
-                match to_pinhole(&source.camera, &p.new.camera, &pt.uv_px) {
-                    Ok(uv) => points.push(ImagePoint {
-                        id: pt.id,
-                        uv_px: uv,
-                    }),
-                    Err(e) => failures.push(ObservationFailure {
-                        frame: frame.id.clone(),
-                        camera: source.name.clone(),
-                        id: pt.id.0,
-                        uv: pt.uv_px,
-                        reason: e.to_string(),
-                    }),
-                }
-            }
-            let sigma_px = if (scale - 1.0).abs() < 1e-12 {
-                view.sigma_px
-            } else {
-                Some(view.sigma_px_or_default() * scale)
-            };
-            views.push(View {
-                camera: CameraIdx(k as u32),
-                target: view.target,
-                image: None,
-                sigma_px,
-                points,
-            });
+            total += view.points.len();
+            views.push(undistort_view(
+                &plans[k],
+                rig,
+                &frame.id,
+                view,
+                CameraIdx(k as u32),
+                &mut failures,
+            ));
         }
         if !views.is_empty() {
             frames.push(Frame {
@@ -256,6 +229,53 @@ pub fn undistort_observations(
         points: total,
         failures,
     })
+}
+
+/// `view` in the new camera of `plan` (`camera` in the new observations); points that fail
+/// are appended to `failures`. σ scales with the focal length (the geometric mean of fx and
+/// fy) from the source's pinhole part to the new camera's.
+fn undistort_view(
+    plan: &CameraPlan,
+    rig: &Rig,
+    frame: &str,
+    view: &View,
+    camera: CameraIdx,
+    failures: &mut Vec<ObservationFailure>,
+) -> View {
+    let source = plan.source(rig);
+    let new_k = plan.new.camera.params();
+    let src_k = pinhole_part(&source.camera)
+        .map(|c| c.params())
+        .unwrap_or_else(|| new_k);
+    let scale = (new_k[0] * new_k[1]).sqrt() / (src_k[0] * src_k[1]).sqrt();
+    let mut points = Vec::with_capacity(view.points.len());
+    for pt in &view.points {
+        match to_pinhole(&source.camera, &plan.new.camera, &pt.uv_px) {
+            Ok(uv) => points.push(ImagePoint {
+                id: pt.id,
+                uv_px: uv,
+            }),
+            Err(e) => failures.push(ObservationFailure {
+                frame: frame.to_string(),
+                camera: source.name.clone(),
+                id: pt.id.0,
+                uv: pt.uv_px,
+                reason: e.to_string(),
+            }),
+        }
+    }
+    let sigma_px = if (scale - 1.0).abs() < 1e-12 {
+        view.sigma_px
+    } else {
+        Some(view.sigma_px_or_default() * scale)
+    };
+    View {
+        camera,
+        target: view.target,
+        image: None,
+        sigma_px,
+        points,
+    }
 }
 
 /// `[x0, y0, x1, y1]`, or null.

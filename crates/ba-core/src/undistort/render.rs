@@ -61,30 +61,11 @@ pub fn refine_symmetric_corner(
     if x0 < 0 || y0 < 0 || x0 + n as i64 > i64::from(width) || y0 + n as i64 > i64::from(height) {
         return None;
     }
-    let raw = |i: usize, j: usize| pixel((x0 + i as i64) as u32, (y0 + j as i64) as u32);
-    let kernel: Vec<f64> = (-BLUR_RADIUS..=BLUR_RADIUS)
-        .map(|k| (-(k * k) as f64 / (2.0 * BLUR_SIGMA * BLUR_SIGMA)).exp())
-        .collect();
-    let norm: f64 = kernel.iter().sum();
+    let patch = blurred_patch(
+        |i, j| pixel((x0 + i as i64) as u32, (y0 + j as i64) as u32),
+        n,
+    );
     let r = BLUR_RADIUS as usize;
-    let mut rows = vec![0.0; n * n];
-    for j in 0..n {
-        for i in r..n - r {
-            rows[j * n + i] = (0..kernel.len())
-                .map(|k| kernel[k] * raw(i + k - r, j))
-                .sum::<f64>()
-                / norm;
-        }
-    }
-    let mut patch = vec![0.0; n * n];
-    for j in r..n - r {
-        for i in r..n - r {
-            patch[j * n + i] = (0..kernel.len())
-                .map(|k| kernel[k] * rows[(j + k - r) * n + i])
-                .sum::<f64>()
-                / norm;
-        }
-    }
     let lo = (r + 2) as f64;
     let hi = (n - r - 3) as f64;
     // Catmull–Rom bicubic value and gradient of the blurred patch at patch coordinates (x, y)
@@ -107,19 +88,7 @@ pub fn refine_symmetric_corner(
         }
         Some((value, Vector2::new(dx, dy)))
     };
-    let hw = i64::from(half_window);
-    let sigma = f64::from(half_window) / 2.0;
-    let mut offsets = Vec::new();
-    for dy in 0..=hw {
-        for dx in -hw..=hw {
-            // One of each pair ±d, no d = 0.
-            if dy == 0 && dx <= 0 {
-                continue;
-            }
-            let d = Vector2::new(dx as f64, dy as f64);
-            offsets.push((d, (-d.norm_squared() / (2.0 * sigma * sigma)).exp()));
-        }
-    }
+    let offsets = symmetric_offsets(half_window);
     let origin = Vector2::new(x0 as f64, y0 as f64);
     let mut q = guess - origin;
     let mut lambda = 1e-3;
@@ -161,6 +130,54 @@ pub fn refine_symmetric_corner(
     let dof = (offsets.len() as f64 - 2.0).max(1.0);
     let cov_max = h.try_inverse()?.symmetric_eigenvalues().max() * cost / dof;
     Some((q + origin, cov_max.max(0.0).sqrt()))
+}
+
+/// The `n × n` patch `raw(i, j)` blurred by the Gaussian of [`BLUR_SIGMA`] (separable, radius
+/// [`BLUR_RADIUS`]); the border of width `BLUR_RADIUS` is left 0.
+fn blurred_patch(raw: impl Fn(usize, usize) -> f64, n: usize) -> Vec<f64> {
+    let kernel: Vec<f64> = (-BLUR_RADIUS..=BLUR_RADIUS)
+        .map(|k| (-(k * k) as f64 / (2.0 * BLUR_SIGMA * BLUR_SIGMA)).exp())
+        .collect();
+    let norm: f64 = kernel.iter().sum();
+    let r = BLUR_RADIUS as usize;
+    let mut rows = vec![0.0; n * n];
+    for j in 0..n {
+        for i in r..n - r {
+            rows[j * n + i] = (0..kernel.len())
+                .map(|k| kernel[k] * raw(i + k - r, j))
+                .sum::<f64>()
+                / norm;
+        }
+    }
+    let mut patch = vec![0.0; n * n];
+    for j in r..n - r {
+        for i in r..n - r {
+            patch[j * n + i] = (0..kernel.len())
+                .map(|k| kernel[k] * rows[(j + k - r) * n + i])
+                .sum::<f64>()
+                / norm;
+        }
+    }
+    patch
+}
+
+/// One offset `d` of each pair ±d (no 0) in the `(2·half_window + 1)²` window, with its
+/// Gaussian weight (σ = half_window / 2).
+fn symmetric_offsets(half_window: u32) -> Vec<(Vector2<f64>, f64)> {
+    let hw = i64::from(half_window);
+    let sigma = f64::from(half_window) / 2.0;
+    let mut offsets = Vec::new();
+    for dy in 0..=hw {
+        for dx in -hw..=hw {
+            // One of each pair ±d, no d = 0.
+            if dy == 0 && dx <= 0 {
+                continue;
+            }
+            let d = Vector2::new(dx as f64, dy as f64);
+            offsets.push((d, (-d.norm_squared() / (2.0 * sigma * sigma)).exp()));
+        }
+    }
+    offsets
 }
 
 /// The residuals (signed distances) of `points` to their total-least-squares line; empty for

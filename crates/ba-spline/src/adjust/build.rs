@@ -481,33 +481,8 @@ fn build_bspline(
     residual_options: &SigmaOptions<'_>,
 ) -> Result<(PoseBlocks, String)> {
     let times = data.times("B-spline")?;
-    let mut observed = vec![false; data.frames.len()];
-    for &k in used {
-        observed[data.observations[k].frame] = true;
-    }
-    let n_observed = observed.iter().filter(|&&x| x).count();
+    check_controls_observed(data, used, &times, rotation_spacing_s, position_spacing_s)?;
     let (t_first, t_last) = (times[0], times[times.len() - 1]);
-    for (what, spacing) in [
-        ("control rotations", rotation_spacing_s),
-        ("control centres", position_spacing_s),
-    ] {
-        let n = crate::knots::controls_needed(t_first, t_last, spacing)?;
-        if n > n_observed {
-            let min_spacing = if n_observed > 3 {
-                format!(
-                    "a spacing of at least {:.4} s",
-                    (t_last - t_first) / (n_observed - 3) as f64
-                )
-            } else {
-                "at least 4 observed frames".to_string()
-            };
-            return Err(Error::Invalid(format!(
-                "a B-spline with knot spacing {spacing} s over [{t_first}, {t_last}] s has {n} \
-                 {what}, but only {n_observed} frames observe points: fewer frames than \
-                 control points leave the trajectory undetermined (need {min_spacing})"
-            )));
-        }
-    }
     let start: Vec<Pose> = data.frames.iter().map(|f| f.cam_from_world).collect();
     let rotation_knots = UniformKnots::centred(t_first, t_last, rotation_spacing_s)?;
     let position_knots = UniformKnots::centred(t_first, t_last, position_spacing_s)?;
@@ -558,14 +533,73 @@ fn build_bspline(
             residual_options(o.sigma_px),
         )?;
     }
-    // Gauge. Control 1 carries the largest weight at the first frame (at least 23/48 with
-    // centred knots), control 0 at most 1/6: fixing rotation 1 and centre 1 puts the world
-    // where the start has it and keeps the solve from rotating everything towards an
-    // extrapolated control. Scaling the world about c_1 moves centre k by c_k − c_1; the
-    // scale is fixed by the interior centre coordinate that moves most.
+    let gauge = fix_bspline_gauge(problem, &rotations, &centres, fitted.centres())?;
+    Ok((
+        PoseBlocks::BSpline {
+            rotation_knots,
+            rotations,
+            position_knots,
+            centres,
+        },
+        gauge,
+    ))
+}
+
+/// Refuses knot spacings with more control rotations or centres than frames that observe
+/// points (the trajectory would be undetermined), naming the smallest spacing that works.
+fn check_controls_observed(
+    data: &MovingCamera,
+    used: &[usize],
+    times: &[f64],
+    rotation_spacing_s: f64,
+    position_spacing_s: f64,
+) -> Result<()> {
+    let mut observed = vec![false; data.frames.len()];
+    for &k in used {
+        observed[data.observations[k].frame] = true;
+    }
+    let n_observed = observed.iter().filter(|&&x| x).count();
+    let (t_first, t_last) = (times[0], times[times.len() - 1]);
+    for (what, spacing) in [
+        ("control rotations", rotation_spacing_s),
+        ("control centres", position_spacing_s),
+    ] {
+        let n = crate::knots::controls_needed(t_first, t_last, spacing)?;
+        if n > n_observed {
+            let min_spacing = if n_observed > 3 {
+                format!(
+                    "a spacing of at least {:.4} s",
+                    (t_last - t_first) / (n_observed - 3) as f64
+                )
+            } else {
+                "at least 4 observed frames".to_string()
+            };
+            return Err(Error::Invalid(format!(
+                "a B-spline with knot spacing {spacing} s over [{t_first}, {t_last}] s has {n} \
+                 {what}, but only {n_observed} frames observe points: fewer frames than \
+                 control points leave the trajectory undetermined (need {min_spacing})"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Fixes the B-spline's gauge and describes it.
+///
+/// Control 1 carries the largest weight at the first frame (at least 23/48 with centred
+/// knots), control 0 at most 1/6: fixing rotation 1 and centre 1 puts the world where the
+/// start has it and keeps the solve from rotating everything towards an extrapolated
+/// control. Scaling the world about c_1 moves centre k by c_k − c_1; the scale is fixed by
+/// the interior centre coordinate that moves most.
+fn fix_bspline_gauge(
+    problem: &mut Problem,
+    rotations: &[BlockId],
+    centres: &[BlockId],
+    start_centres: &[Vector3<f64>],
+) -> Result<String> {
     problem.set_fixed(rotations[1], true)?;
     problem.set_fixed(centres[1], true)?;
-    let c1 = fitted.centres()[1];
+    let c1 = start_centres[1];
     let mut gauge = format!(
         "`{}` and `{}` fixed (the world frame)",
         problem.name(rotations[1])?,
@@ -574,7 +608,7 @@ fn build_bspline(
     let interior = 2..centres.len() - 1;
     let scale = interior
         .flat_map(|k| (0..3).map(move |axis| (k, axis)))
-        .map(|(k, axis)| (k, axis, (fitted.centres()[k] - c1)[axis].abs()))
+        .map(|(k, axis)| (k, axis, (start_centres[k] - c1)[axis].abs()))
         .max_by(|a, b| a.2.total_cmp(&b.2));
     if let Some((k, axis, size)) = scale.filter(|s| s.2 > 0.0) {
         problem.fix_coordinates(centres[k], &[axis])?;
@@ -585,15 +619,7 @@ fn build_bspline(
             problem.name(centres[k])?
         ));
     }
-    Ok((
-        PoseBlocks::BSpline {
-            rotation_knots,
-            rotations,
-            position_knots,
-            centres,
-        },
-        gauge,
-    ))
+    Ok(gauge)
 }
 
 /// Chunk boundaries of `m` coefficient positions in at most [`MAX_NATURAL_CHUNKS`] chunks.
@@ -614,18 +640,7 @@ fn build_natural(
     let m = data.frames.len();
     let layout = NaturalSplineLayout::new(m, NaturalSplineTrajectory::CHANNELS)?;
     let dt = (times[m - 1] - times[0]) / (m - 1) as f64;
-    for (k, w) in times.windows(2).enumerate() {
-        if ((w[1] - w[0]) - dt).abs() > EQUAL_SPACING_TOLERANCE * dt {
-            return Err(Error::Invalid(format!(
-                "the natural-spline model (seed 000 §4) places frame k at abscissa k and needs \
-                 equally spaced frames; frames `{}` and `{}` are {} s apart, the mean spacing \
-                 is {dt} s (use --trajectory bspline for irregular times)",
-                data.frames[k].name,
-                data.frames[k + 1].name,
-                w[1] - w[0]
-            )));
-        }
-    }
+    check_equal_spacing(data, &times, dt)?;
     let start: Vec<Pose> = data.frames.iter().map(|f| f.cam_from_world).collect();
     let spline = NaturalSplineTrajectory::interpolating(&start)?;
     let c = NaturalSplineTrajectory::CHANNELS;
@@ -682,8 +697,50 @@ fn build_natural(
             },
         )?;
     }
-    // Gauge: frame 0's pose is its `a` coefficients (positions 0, all 7 channels); the scale
-    // direction moves the translation channels by `t_k + Q_k c_0` at frame k.
+    let gauge = fix_natural_gauge(problem, &layout, &chunks, &starts, &start)?;
+    Ok((
+        PoseBlocks::NaturalSpline {
+            frames: m,
+            t0_s: times[0],
+            dt_s: dt,
+            chunks,
+            chunk_starts: starts,
+        },
+        gauge,
+    ))
+}
+
+/// Refuses frames that are not equally spaced in time (to [`EQUAL_SPACING_TOLERANCE`] of
+/// the mean spacing `dt`): the natural-spline model places frame k at abscissa k.
+fn check_equal_spacing(data: &MovingCamera, times: &[f64], dt: f64) -> Result<()> {
+    for (k, w) in times.windows(2).enumerate() {
+        if ((w[1] - w[0]) - dt).abs() > EQUAL_SPACING_TOLERANCE * dt {
+            return Err(Error::Invalid(format!(
+                "the natural-spline model (seed 000 §4) places frame k at abscissa k and needs \
+                 equally spaced frames; frames `{}` and `{}` are {} s apart, the mean spacing \
+                 is {dt} s (use --trajectory bspline for irregular times)",
+                data.frames[k].name,
+                data.frames[k + 1].name,
+                w[1] - w[0]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Fixes the natural spline's gauge and describes it: frame 0's pose is its `a`
+/// coefficients (positions 0, all 7 channels); the scale direction moves the translation
+/// channels by `t_k + Q_k c_0` at frame k, and its largest coordinate is fixed.
+fn fix_natural_gauge(
+    problem: &mut Problem,
+    layout: &NaturalSplineLayout,
+    chunks: &[BlockId],
+    starts: &[usize],
+    start: &[Pose],
+) -> Result<String> {
+    let c = NaturalSplineTrajectory::CHANNELS;
+    let m = start.len();
+    let chunk_of = |position: usize| starts.partition_point(|&s| s <= position) - 1;
     problem.fix_coordinates(chunks[0], &(0..c).collect::<Vec<_>>())?;
     let c0 = centre(&start[0]);
     let mut direction = vec![0.0; m * c];
@@ -712,14 +769,5 @@ fn build_natural(
             AXES[channel - 4]
         ));
     }
-    Ok((
-        PoseBlocks::NaturalSpline {
-            frames: m,
-            t0_s: times[0],
-            dt_s: dt,
-            chunks,
-            chunk_starts: starts,
-        },
-        gauge,
-    ))
+    Ok(gauge)
 }

@@ -251,11 +251,6 @@ fn choose(
     options: &SpacingOptions,
     rotation_spacing_s: Option<f64>,
 ) -> Result<SpacingChoice> {
-    let position_search = rotation_spacing_s.is_some();
-    let model_of = |dt: f64| Model::BSpline {
-        knot_spacing_s: rotation_spacing_s.unwrap_or(dt),
-        position_knot_spacing_s: dt,
-    };
     if options.holdout_every < 2
         || !(1..=options.holdout_every).contains(&options.folds)
         || !(options.tolerance.is_finite() && options.tolerance >= 0.0)
@@ -276,7 +271,7 @@ fn choose(
             "too few observed frames to hold any out for choosing the knot spacing".into(),
         ));
     }
-    let splits: Vec<(MovingCamera, Vec<usize>)> = folds
+    let splits: Vec<Split> = folds
         .iter()
         .map(|heldout| {
             let obs = (0..data.observations.len())
@@ -293,49 +288,13 @@ fn choose(
             break;
         }
         let mut opts = build_options.clone();
-        opts.model = model_of(dt);
-        let mut trial = SpacingTrial {
-            knot_spacing_s: dt,
-            controls: 0,
-            pose_parameters: 0,
-            train_rms_px: f64::NAN,
-            heldout_rms_px: f64::NAN,
-            heldout_observations: 0,
-            refused: None,
+        opts.model = Model::BSpline {
+            knot_spacing_s: rotation_spacing_s.unwrap_or(dt),
+            position_knot_spacing_s: dt,
         };
-        let (mut train_sq, mut train_n, mut held_sq, mut held_n) = (0.0, 0usize, 0.0, 0usize);
-        for (train, heldout_obs) in &splits {
-            match adjust(train, &opts, solve_options, |_| {}) {
-                Ok(fit) => {
-                    let held = fit.solution.reprojection(data, heldout_obs)?;
-                    if let (0, Trajectory::BSpline(s)) = (trial.controls, &fit.solution.trajectory)
-                    {
-                        trial.controls = if position_search {
-                            s.centres().len()
-                        } else {
-                            s.rotations().len()
-                        };
-                        trial.pose_parameters = fit.report.pose_parameters;
-                    }
-                    let r = &fit.reprojection;
-                    train_sq += r.rms_px * r.rms_px * r.count as f64;
-                    train_n += r.count;
-                    if held.count > 0 {
-                        held_sq += held.rms_px * held.rms_px * held.count as f64;
-                        held_n += held.count;
-                    }
-                }
-                Err(e @ (Error::Invalid(_) | Error::RankDeficient { .. })) => {
-                    trial.refused = Some(e.to_string());
-                    break;
-                }
-                Err(e) => return Err(e),
-            }
-        }
-        if trial.refused.is_none() && held_n > 0 {
-            trial.train_rms_px = (train_sq / train_n as f64).sqrt();
-            trial.heldout_rms_px = (held_sq / held_n as f64).sqrt();
-            trial.heldout_observations = held_n;
+        let position_search = rotation_spacing_s.is_some();
+        let trial = trial(data, &splits, dt, &opts, solve_options, position_search)?;
+        if trial.refused.is_none() && trial.heldout_observations > 0 {
             if trial.heldout_rms_px < best_so_far {
                 best_so_far = trial.heldout_rms_px;
                 worse_in_a_row = 0;
@@ -345,7 +304,79 @@ fn choose(
         }
         trials.push(trial);
     }
-    let heldout: Vec<usize> = folds.concat();
+    Ok(SpacingChoice {
+        chosen: chosen(&trials, options.tolerance)?,
+        trials,
+        heldout_frames: folds.concat(),
+        folds: folds.len(),
+        tolerance: options.tolerance,
+    })
+}
+
+/// A training problem (the data without the held-out frames' observations) and the indices
+/// of the held-out observations in the full data.
+type Split = (MovingCamera, Vec<usize>);
+
+/// Fits the B-spline of `opts` (knot spacing `dt`) on every split's training data and
+/// predicts its held-out observations; a fit refused as invalid or rank-deficient ends the
+/// trial with the reason.
+fn trial(
+    data: &MovingCamera,
+    splits: &[Split],
+    dt: f64,
+    opts: &BuildOptions,
+    solve_options: &SolveOptions,
+    position_search: bool,
+) -> Result<SpacingTrial> {
+    let mut trial = SpacingTrial {
+        knot_spacing_s: dt,
+        controls: 0,
+        pose_parameters: 0,
+        train_rms_px: f64::NAN,
+        heldout_rms_px: f64::NAN,
+        heldout_observations: 0,
+        refused: None,
+    };
+    let (mut train_sq, mut train_n, mut held_sq, mut held_n) = (0.0, 0usize, 0.0, 0usize);
+    for (train, heldout_obs) in splits {
+        match adjust(train, opts, solve_options, |_| {}) {
+            Ok(fit) => {
+                let held = fit.solution.reprojection(data, heldout_obs)?;
+                if let (0, Trajectory::BSpline(s)) = (trial.controls, &fit.solution.trajectory) {
+                    trial.controls = if position_search {
+                        s.centres().len()
+                    } else {
+                        s.rotations().len()
+                    };
+                    trial.pose_parameters = fit.report.pose_parameters;
+                }
+                let r = &fit.reprojection;
+                train_sq += r.rms_px * r.rms_px * r.count as f64;
+                train_n += r.count;
+                if held.count > 0 {
+                    held_sq += held.rms_px * held.rms_px * held.count as f64;
+                    held_n += held.count;
+                }
+            }
+            Err(e @ (Error::Invalid(_) | Error::RankDeficient { .. })) => {
+                trial.refused = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    if trial.refused.is_none() && held_n > 0 {
+        trial.train_rms_px = (train_sq / train_n as f64).sqrt();
+        trial.heldout_rms_px = (held_sq / held_n as f64).sqrt();
+        trial.heldout_observations = held_n;
+    }
+    Ok(trial)
+}
+
+/// The index of the chosen trial: the last in candidate order (the fewest parameters) whose held-out
+/// RMS is within `tolerance` of the best; an error naming each candidate's reason when none
+/// could be evaluated.
+fn chosen(trials: &[SpacingTrial], tolerance: f64) -> Result<usize> {
     let best = trials
         .iter()
         .filter(|t| t.refused.is_none() && t.heldout_rms_px.is_finite())
@@ -365,18 +396,10 @@ fn choose(
                 .join("; ")
         )));
     }
-    let chosen = (0..trials.len())
+    Ok((0..trials.len())
         .rev()
         .find(|&k| {
-            trials[k].refused.is_none()
-                && trials[k].heldout_rms_px <= best * (1.0 + options.tolerance)
+            trials[k].refused.is_none() && trials[k].heldout_rms_px <= best * (1.0 + tolerance)
         })
-        .unwrap_or(0);
-    Ok(SpacingChoice {
-        trials,
-        chosen,
-        heldout_frames: heldout,
-        folds: folds.len(),
-        tolerance: options.tolerance,
-    })
+        .unwrap_or(0))
 }
