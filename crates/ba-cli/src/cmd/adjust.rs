@@ -12,8 +12,7 @@ use anyhow::Context;
 use ba_core::io::bal;
 use ba_core::io::commit::Outputs;
 use ba_core::io::summary::SolveSummary;
-use ba_core::solver::{self, Gauge, Loss, SolveReport, Termination};
-use serde_json::{Value, json};
+use ba_core::solver::{self, Gauge, SolveReport, Termination};
 
 use super::outputs as out;
 use super::solve_flags::{SolveFlags, check_jacobian};
@@ -57,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if flags.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&summary_json(&report, loss))?
+            serde_json::to_string_pretty(&SolveSummary::report_value(&report, loss))?
         );
     }
     if report.termination == Termination::Failed || !report.final_cost.is_finite() {
@@ -104,24 +103,4 @@ fn print_summary(r: &SolveReport) {
             l.residuals
         );
     }
-}
-
-/// The `bacal.solve-summary/1` document, with `iterations_log` and the linear solver added.
-fn summary_json(r: &SolveReport, loss: Loss) -> Value {
-    let summary = SolveSummary::from_report(r, loss);
-    let mut v = summary.to_value();
-    if let Value::Object(m) = &mut v {
-        m.insert("linear_solver".into(), json!(r.linear_solver.name()));
-        m.insert("message".into(), json!(r.message));
-        m.insert(
-            "iterations_log".into(),
-            Value::Array(
-                r.history
-                    .iter()
-                    .map(|h| json!({"iteration": h.iteration, "cost": h.cost, "cumulative_time_s": h.cumulative_time_s}))
-                    .collect(),
-            ),
-        );
-    }
-    v
 }

@@ -17,16 +17,13 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use ba_core::Error;
+use ba_core::calib::summary::{summary_json, summary_text};
 use ba_core::calib::text::{self, TextOptions};
 use ba_core::calib::{self, CalibrateOptions, CalibrationData, FixedParam, LogLevel, ModelRequest};
 use ba_core::io::commit::Outputs;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations;
 use ba_core::solver::Loss;
-
-mod summary;
-
-use summary::{summary_json, summary_text};
 
 use super::detect;
 use super::outputs as out;

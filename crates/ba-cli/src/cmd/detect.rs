@@ -28,8 +28,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use ba_core::detect::draw::{debug_image_path, render_debug_images};
-use ba_core::detect::set::{CameraImages, DetectOptions, DetectedSet, Progress, collect_images};
-use ba_core::detect::summary::summary_value;
+use ba_core::detect::set::{CameraImages, DetectOptions, DetectedSet, Progress, cameras_from_args};
+use ba_core::detect::summary::{summary_text, summary_value};
 use ba_core::detect::{Board, DetectError, detect_set};
 use ba_core::io::commit::{Outputs, Slot};
 use ba_core::io::json::to_pretty_string;
@@ -37,6 +37,10 @@ use ba_core::io::observations::Observations;
 
 use super::outputs as out;
 use crate::exit::SolveFailed;
+
+mod calibrate;
+
+pub use calibrate::{CalibrateImages, calibrate_inputs, detect_for_calibrate};
 
 /// The camera name of images given without `--camera`.
 pub const DEFAULT_CAMERA: &str = "cam0";
@@ -93,64 +97,13 @@ pub struct Args {
 
 /// The cameras and their image files from the flags.
 fn cameras(positional: &[String], a: &ImageArgs) -> anyhow::Result<Vec<CameraImages>> {
-    let images: Vec<&String> = positional.iter().chain(&a.images).collect();
-    let (named, plain): (Vec<&String>, Vec<&String>) =
-        a.camera.iter().partition(|c| c.contains('='));
-    if named.is_empty() {
-        if plain.len() > 1 {
-            anyhow::bail!(
-                "--camera: give one NAME for the images, or NAME=IMAGES for each of several \
-                 cameras (e.g. --camera left=imgs/left --camera right=imgs/right)"
-            );
-        }
-        if images.is_empty() {
-            anyhow::bail!(
-                "no images: give image files, folders or glob patterns, or --camera \
-                 NAME=IMAGES for each camera"
-            );
-        }
-        let name = plain.first().map_or(DEFAULT_CAMERA, |s| s.as_str());
-        if name.is_empty() {
-            anyhow::bail!("--camera: empty camera name");
-        }
-        let mut files = Vec::new();
-        for input in images {
-            files.extend(collect_images(input)?);
-        }
-        return Ok(vec![CameraImages {
-            name: name.to_string(),
-            images: files,
-        }]);
-    }
-    if !plain.is_empty() {
-        anyhow::bail!(
-            "--camera: either one NAME for the images, or NAME=IMAGES for every camera, not both \
-             (got --camera {})",
-            plain[0]
-        );
-    }
-    if let Some(first) = images.first() {
-        anyhow::bail!(
-            "with --camera NAME=IMAGES give every camera's images there, not as arguments or \
-             --images (got {first})"
-        );
-    }
-    let mut out: Vec<CameraImages> = Vec::new();
-    for c in named {
-        let (name, input) = c.split_once('=').unwrap_or((c, ""));
-        if name.is_empty() || input.is_empty() {
-            anyhow::bail!("--camera {c}: expected NAME=IMAGES (a file, folder or glob)");
-        }
-        let files = collect_images(input)?;
-        match out.iter_mut().find(|cam| cam.name == name) {
-            Some(cam) => cam.images.extend(files),
-            None => out.push(CameraImages {
-                name: name.to_string(),
-                images: files,
-            }),
-        }
-    }
-    Ok(out)
+    let images: Vec<&str> = positional
+        .iter()
+        .chain(&a.images)
+        .map(String::as_str)
+        .collect();
+    let flags: Vec<&str> = a.camera.iter().map(String::as_str).collect();
+    Ok(cameras_from_args(&images, &flags, DEFAULT_CAMERA)?)
 }
 
 /// The board and the cameras' image files of the image flags, parsed before any output is
@@ -324,52 +277,6 @@ pub fn stage_debug(d: &Detection, outputs: &Outputs, quiet: bool) -> anyhow::Res
     Ok(())
 }
 
-/// The readable summary printed on stderr.
-pub fn summary_text(set: &DetectedSet) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let obs = &set.observations;
-    let _ = writeln!(
-        s,
-        "detect: {} ({}) found in {} of {} images",
-        set.board.describe(),
-        set.board.spec,
-        set.found(),
-        set.images.len()
-    );
-    for (ci, c) in obs.cameras.iter().enumerate() {
-        let n = set.images.iter().filter(|r| r.camera == ci).count();
-        let found = obs
-            .frames
-            .iter()
-            .flat_map(|f| &f.views)
-            .filter(|v| v.camera.index() == ci)
-            .count();
-        let _ = writeln!(
-            s,
-            "  camera \"{}\" ({}×{}): found in {found} of {n} images",
-            c.name, c.width, c.height
-        );
-    }
-    for u in &set.unmatched {
-        let _ = writeln!(
-            s,
-            "  unmatched: {} (frame {}: no image from {})",
-            u.path.display(),
-            u.frame,
-            u.missing.join(", ")
-        );
-    }
-    let _ = writeln!(
-        s,
-        "  {} frames, {} views, {} points",
-        obs.frames.len(),
-        obs.frames.iter().map(|f| f.views.len()).sum::<usize>(),
-        obs.num_image_points()
-    );
-    s
-}
-
 /// Runs `bacal detect`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let inputs = ImageInputs::parse(&args.inputs, &args.input)?;
@@ -396,88 +303,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", to_pretty_string(&s).trim_end());
     }
     Ok(())
-}
-
-/// `calibrate --images …`: the image flags and `--save-observations`.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct CalibrateImages {
-    /// Image inputs, board and debug images (as `bacal detect`).
-    #[command(flatten)]
-    pub input: ImageArgs,
-    /// With --images: also write the detected corners (`bacal.observations/1`) here.
-    #[arg(long, value_name = "FILE")]
-    pub save_observations: Option<PathBuf>,
-}
-
-/// A detection made for `calibrate`, and its outputs.
-#[derive(Debug)]
-pub struct CalibrateDetection {
-    /// The detection.
-    pub detection: Detection,
-    /// `--save-observations`: its slot and the document to write there.
-    save: Option<(Slot, String)>,
-}
-
-impl CalibrateDetection {
-    /// Stages the debug images and `--save-observations` (call once the calibration has
-    /// succeeded).
-    pub fn stage(&self, outputs: &Outputs, quiet: bool) -> anyhow::Result<()> {
-        stage_debug(&self.detection, outputs, quiet)?;
-        if let Some((slot, text)) = &self.save {
-            out::stage(outputs, *slot, text.as_bytes())?;
-        }
-        Ok(())
-    }
-}
-
-/// For `calibrate`: the image inputs when image flags are given (`None` otherwise), checked.
-/// `other_input`: an observations file or `--control` was given too (an error with images).
-pub fn calibrate_inputs(
-    args: &CalibrateImages,
-    other_input: bool,
-) -> anyhow::Result<Option<ImageInputs>> {
-    if args.input.any() && other_input {
-        anyhow::bail!("--images replaces the observations file and --control: give one input");
-    }
-    if !args.input.any() {
-        if args.save_observations.is_some() {
-            anyhow::bail!("--save-observations needs --images and --board");
-        }
-        return Ok(None);
-    }
-    if args.input.images.is_empty() && !args.input.camera.iter().any(|c| c.contains('=')) {
-        anyhow::bail!(
-            "--board, --camera and --debug-images need --images IMAGE… (or --camera \
-             NAME=IMAGES for each camera)"
-        );
-    }
-    Ok(Some(ImageInputs::parse(&[], &args.input)?))
-}
-
-/// For `calibrate`: declares `--save-observations` and the debug images of `inputs` in
-/// `outputs` (the images registered as inputs first), then runs the detection.
-pub fn detect_for_calibrate(
-    args: &CalibrateImages,
-    inputs: ImageInputs,
-    outputs: &mut Outputs,
-    quiet: bool,
-) -> anyhow::Result<CalibrateDetection> {
-    let save = args.save_observations.as_deref();
-    let save_slot = out::declare_opt(outputs, "--save-observations", save)?;
-    let debug = declare_debug(outputs, &inputs, args.input.debug_images.as_deref())?;
-    let detection = detect(inputs, debug, save, quiet)?;
-    if !quiet {
-        eprint!("{}", summary_text(&detection.set));
-    }
-    let save = match save_slot {
-        Some(slot) => Some((
-            slot,
-            detection
-                .set
-                .to_json_string()
-                .context("preparing --save-observations")?,
-        )),
-        None => None,
-    };
-    Ok(CalibrateDetection { detection, save })
 }

@@ -10,127 +10,32 @@
 //! Exit codes: 2 for bad input (missing or non-increasing times, fewer frames than control
 //! poses, a natural spline above its size), 1 when the requested model's solve fails.
 
-mod output;
+mod args;
 mod report;
 
-use std::path::PathBuf;
-
-use anyhow::{Context, bail};
+use anyhow::bail;
 use ba_core::io::commit::{Outputs, Slot};
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::points;
-use ba_core::solver::{Gauge, Termination};
+use ba_core::solver::{Gauge, SolveOptions, Termination};
 use ba_spline::adjust::compare::{
-    KnotSpacing, PositionSpacing, Spacings, add_pose_errors, comparison_order, into_main,
-    resolve_spacings, solve_models,
+    Spacings, add_pose_errors, comparison_order, into_main, resolve_spacings, solve_models,
 };
 use ba_spline::adjust::input::{self, InputKind, LoadOptions};
-use ba_spline::adjust::{BuildOptions, Intrinsics, Model, MotionPrior, MovingCamera, build};
+use ba_spline::adjust::output::{points_cloud, sampled_poses, trajectory_value, tum_text};
+use ba_spline::adjust::report::{label, row_value, summary_document};
+use ba_spline::adjust::{
+    Adjusted, BuildOptions, Intrinsics, Loaded, Model, MovingCamera, PoseErrors, build,
+};
 use serde_json::Value;
+
+pub use args::{ModelArg, TrajectoryArgs};
 
 use super::adjust::Args;
 use super::outputs as out;
 use super::solve_flags::check_jacobian;
 use crate::exit::SolveFailed;
-use report::{
-    curve_value, errors_value, label, print_curve, report_runs, row_value, summary_value,
-};
-
-/// The pose models of `--trajectory`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ModelArg {
-    /// One free pose per frame (classic bundle adjustment).
-    PerFrame,
-    /// The seed's natural cubic splines through the frames (small problems only).
-    NaturalSpline,
-    /// A uniform cubic B-spline on SO(3) × R³ with knot spacing `--knot-spacing`.
-    Bspline,
-}
-
-fn parse_spacing(s: &str) -> Result<KnotSpacing, String> {
-    if s == "auto" {
-        return Ok(KnotSpacing::Auto);
-    }
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(KnotSpacing::Seconds(x)),
-        _ => Err(format!("`{s}` is not `auto` or a number of seconds > 0")),
-    }
-}
-
-fn parse_position_spacing(s: &str) -> Result<PositionSpacing, String> {
-    if s == "same" {
-        return Ok(PositionSpacing::Same);
-    }
-    parse_spacing(s)
-        .map(PositionSpacing::Own)
-        .map_err(|_| format!("`{s}` is not `auto`, `same` or a number of seconds > 0"))
-}
-
-fn parse_motion_prior(s: &str) -> Result<MotionPrior, String> {
-    MotionPrior::parse(s).map_err(|e| e.to_string())
-}
-
-fn parse_rate(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-        _ => Err(format!("`{s}` is not a rate in Hz > 0")),
-    }
-}
-
-/// The moving-camera flags of `bacal adjust`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct TrajectoryArgs {
-    /// Pose model of a moving camera (default `bspline` for observations and libmv tracks).
-    #[arg(long, value_enum)]
-    pub trajectory: Option<ModelArg>,
-    /// B-spline knot spacing in seconds, or `auto` (chosen by held-out frames). It is the
-    /// spacing of the control rotations, and of the control centres unless
-    /// `--position-knot-spacing` says otherwise.
-    #[arg(long, default_value = "auto", value_parser = parse_spacing)]
-    pub knot_spacing: KnotSpacing,
-    /// B-spline knot spacing of the positions (camera centres): seconds, `auto` (chosen by
-    /// held-out frames at multiples of the rotation spacing, after it) or `same` (the rotation
-    /// spacing). Default: `auto` with `--knot-spacing auto`, `same` otherwise.
-    #[arg(long, value_parser = parse_position_spacing, value_name = "SECONDS|auto|same")]
-    pub position_knot_spacing: Option<PositionSpacing>,
-    /// B-spline only: a Gaussian prior on the trajectory's acceleration at the interior
-    /// controls, `SIGMA_ACC[,SIGMA_ANGACC]` in m/s² (the data's length unit) and rad/s² (one
-    /// value sets both). Off by default; it adds information that is not in the images.
-    #[arg(long, value_parser = parse_motion_prior, value_name = "SIGMA_ACC[,SIGMA_ANGACC]")]
-    pub motion_prior: Option<MotionPrior>,
-    /// Solve every model and print a table (RMS px, pose parameters, iterations, time).
-    #[arg(long)]
-    pub compare: bool,
-    /// Also sample the trajectory at this rate (Hz) for the outputs.
-    #[arg(long, value_parser = parse_rate)]
-    pub rate: Option<f64>,
-    /// Write the trajectory as TUM text (`time tx ty tz qx qy qz qw`, world_from_camera).
-    #[arg(long)]
-    pub tum: Option<PathBuf>,
-    /// Write the adjusted points (`bacal.points/1`, world frame).
-    #[arg(long)]
-    pub points: Option<PathBuf>,
-    /// Start poses, points and intrinsics (`bacal.truth/1` such as `initial.json`, or a
-    /// `bacal.trajectory/1` written by `--output`).
-    #[arg(long)]
-    pub initial: Option<PathBuf>,
-    /// Intrinsics from a `bacal.calibration/1` file (overrides `--initial`'s).
-    #[arg(long)]
-    pub calibration: Option<PathBuf>,
-    /// Refine the shared intrinsics (default: held constant).
-    #[arg(long)]
-    pub refine_intrinsics: bool,
-    /// With `--refine-intrinsics`: parameters to hold, e.g. `k3,p1,p2`.
-    #[arg(long, value_delimiter = ',')]
-    pub fix_intrinsics: Vec<String>,
-    /// Frame rate of a libmv track (frame = image id / fps seconds; default 24).
-    #[arg(long, value_parser = parse_rate)]
-    pub fps: Option<f64>,
-    /// A `bacal.truth/1` file: report pose errors (position and angle RMS after a similarity
-    /// alignment) of every model solved.
-    #[arg(long)]
-    pub truth: Option<PathBuf>,
-}
+use report::{print_curve, report_runs};
 
 /// Whether `bacal adjust` should run the moving-camera path.
 pub fn wants(args: &Args) -> bool {
@@ -155,21 +60,92 @@ fn intrinsics_policy(t: &TrajectoryArgs, data: &MovingCamera) -> anyhow::Result<
         }
         return Ok(Intrinsics::Fixed);
     }
-    let names = data.camera.param_names();
-    let fixed = t
-        .fix_intrinsics
-        .iter()
-        .map(|n| {
-            names.iter().position(|m| m == n).with_context(|| {
-                format!(
-                    "--fix-intrinsics: `{n}` is not a parameter of the {} model ({})",
-                    data.camera.model_name(),
-                    names.join(", ")
-                )
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(Intrinsics::Refine { fixed })
+    Ok(Intrinsics::refine_holding(
+        &t.fix_intrinsics,
+        &data.camera,
+        "--fix-intrinsics",
+    )?)
+}
+
+/// The declared `--output`, `--tum`, `--points`.
+struct Slots {
+    output: Option<Slot>,
+    tum: Option<Slot>,
+    points: Option<Slot>,
+}
+
+/// Registers the inputs and declares the outputs (before the work).
+fn declare(args: &Args, outputs: &mut Outputs) -> anyhow::Result<Slots> {
+    let t = &args.trajectory;
+    for p in [
+        Some(&args.problem),
+        t.initial.as_ref(),
+        t.calibration.as_ref(),
+        t.truth.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        outputs.input(p);
+    }
+    Ok(Slots {
+        output: out::declare_opt(outputs, "--output", args.solve.output.as_deref())?,
+        tum: out::declare_opt(outputs, "--tum", t.tum.as_deref())?,
+        points: out::declare_opt(outputs, "--points", t.points.as_deref())?,
+    })
+}
+
+/// Reads the problem (and `--truth`).
+fn load(
+    args: &Args,
+    kind: InputKind,
+) -> anyhow::Result<(Loaded, Option<Vec<ba_core::geometry::Pose>>)> {
+    let t = &args.trajectory;
+    let options = LoadOptions {
+        initial: t.initial.as_deref(),
+        calibration: t.calibration.as_deref(),
+        fps: t.fps,
+    };
+    let loaded = input::load(&args.problem, kind, &options)
+        .map_err(|e| e.during(format!("reading {}", args.problem.display())))?;
+    loaded.data.validate()?;
+    let truth = t
+        .truth
+        .as_deref()
+        .map(|p| input::truth_poses(&loaded.data, p))
+        .transpose()?;
+    Ok((loaded, truth))
+}
+
+/// The build options shared by every model, and the spacings (searched when asked).
+fn setup(
+    args: &Args,
+    data: &MovingCamera,
+    options: &SolveOptions,
+) -> anyhow::Result<(BuildOptions, Spacings)> {
+    let t = &args.trajectory;
+    let chosen = t.trajectory.unwrap_or(ModelArg::Bspline);
+    let mut base = BuildOptions::new(Model::PerFrame);
+    base.intrinsics = intrinsics_policy(t, data)?;
+    base.loss = args.solve.loss()?;
+    base.motion_prior = t.motion_prior;
+    if t.motion_prior.is_some() && chosen != ModelArg::Bspline && !t.compare {
+        bail!("--motion-prior applies to --trajectory bspline only");
+    }
+    let spacings = if chosen == ModelArg::Bspline || t.compare {
+        let frames = data.frames.len();
+        resolve_spacings(
+            data,
+            &base,
+            options,
+            t.knot_spacing,
+            t.position_knot_spacing,
+            |choice, what| print_curve(choice, frames, what),
+        )?
+    } else {
+        Spacings::none()
+    };
+    Ok((base, spacings))
 }
 
 /// Runs the moving-camera adjustment.
@@ -187,59 +163,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let loss = flags.loss()?;
     // Every destination is checked before the work; nothing is written unless it succeeds.
     let mut outputs = Outputs::new();
-    for p in [
-        Some(&args.problem),
-        t.initial.as_ref(),
-        t.calibration.as_ref(),
-        t.truth.as_ref(),
-    ]
-    .into_iter()
-    .flatten()
-    {
-        outputs.input(p);
-    }
-    let slots = Slots {
-        output: out::declare_opt(&mut outputs, "--output", flags.output.as_deref())?,
-        tum: out::declare_opt(&mut outputs, "--tum", t.tum.as_deref())?,
-        points: out::declare_opt(&mut outputs, "--points", t.points.as_deref())?,
-    };
-    let options = LoadOptions {
-        initial: t.initial.as_deref(),
-        calibration: t.calibration.as_deref(),
-        fps: t.fps,
-    };
-    let loaded = input::load(&args.problem, kind, &options)
-        .map_err(|e| e.during(format!("reading {}", args.problem.display())))?;
+    let slots = declare(args, &mut outputs)?;
+    let (loaded, truth) = load(args, kind)?;
     let data = &loaded.data;
-    data.validate()?;
-    let truth = t
-        .truth
-        .as_deref()
-        .map(|p| input::truth_poses(data, p))
-        .transpose()?;
     let options = flags.options(Gauge::Fixed);
-    let chosen = t.trajectory.unwrap_or(ModelArg::Bspline);
-    let mut base = BuildOptions::new(Model::PerFrame);
-    base.intrinsics = intrinsics_policy(t, data)?;
-    base.loss = loss;
-    base.motion_prior = t.motion_prior;
-    if t.motion_prior.is_some() && chosen != ModelArg::Bspline && !t.compare {
-        bail!("--motion-prior applies to --trajectory bspline only");
-    }
-    let spacings = if chosen == ModelArg::Bspline || t.compare {
-        let frames = data.frames.len();
-        resolve_spacings(
-            data,
-            &base,
-            &options,
-            t.knot_spacing,
-            t.position_knot_spacing,
-            |choice, what| print_curve(choice, frames, what),
-        )?
-    } else {
-        Spacings::none()
-    };
-    let chosen = model_of(chosen, &spacings);
+    let (base, spacings) = setup(args, data, &options)?;
+    let chosen = model_of(t.trajectory.unwrap_or(ModelArg::Bspline), &spacings);
     if flags.check_jacobian {
         let mut o = base.clone();
         o.model = chosen;
@@ -269,22 +198,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .compare
         .then(|| runs.iter().map(|r| row_value(data, r)).collect());
     let (adjusted, _) = into_main(&mut runs)?;
-
-    let mut summary = summary_value(data, &adjusted, loss, &main_model);
-    if let Value::Object(m) = &mut summary {
-        if let Some(choice) = &spacings.curve {
-            m.insert("knot_spacing_curve".into(), curve_value(choice));
-        }
-        if let Some(choice) = &spacings.position_curve {
-            m.insert("position_knot_spacing_curve".into(), curve_value(choice));
-        }
-        if let Some((own, _)) = &main_errors {
-            m.insert("pose_errors".into(), errors_value(own));
-        }
-        if let Some(list) = comparison {
-            m.insert("comparison".into(), Value::Array(list));
-        }
-    }
+    let errors: Option<&PoseErrors> = main_errors.as_ref().map(|(own, _)| own);
+    let summary = summary_document(
+        data,
+        (&adjusted, &main_model),
+        loss,
+        &spacings,
+        errors,
+        comparison,
+    );
     let failed = adjusted.report.termination == Termination::Failed
         || !adjusted.report.final_cost.is_finite();
     if !failed {
@@ -305,47 +227,36 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The declared `--output`, `--tum`, `--points`.
-struct Slots {
-    output: Option<Slot>,
-    tum: Option<Slot>,
-    points: Option<Slot>,
-}
-
 /// Stages `--output`, `--tum`, `--points`.
 fn stage_outputs(
     args: &Args,
     outputs: &Outputs,
     slots: &Slots,
-    loaded: &ba_spline::adjust::Loaded,
-    adjusted: &ba_spline::adjust::Adjusted,
+    loaded: &Loaded,
+    adjusted: &Adjusted,
     summary: &Value,
     model: Model,
 ) -> anyhow::Result<()> {
     let (t, data) = (&args.trajectory, &loaded.data);
     let trajectory = &adjusted.solution.trajectory;
     let samples = match t.rate {
-        Some(rate) => Some((rate, output::sampled_poses(data, trajectory, Some(rate))?)),
+        Some(rate) => Some((rate, sampled_poses(data, trajectory, Some(rate))?)),
         None => None,
     };
     if let Some(slot) = slots.output {
         let samples = samples.as_ref().map(|(r, p)| (*r, p.as_slice()));
-        let doc = output::trajectory_value(loaded, adjusted, samples, summary.clone())?;
+        let doc = trajectory_value(loaded, adjusted, samples, summary.clone())?;
         out::stage(outputs, slot, to_pretty_string(&doc).as_bytes())?;
     }
     if let Some(slot) = slots.tum {
         let poses = match &samples {
             Some((_, p)) => p,
-            None => &output::sampled_poses(data, trajectory, None)?,
+            None => &sampled_poses(data, trajectory, None)?,
         };
-        out::stage(
-            outputs,
-            slot,
-            output::tum_text(poses, model.name()).as_bytes(),
-        )?;
+        out::stage(outputs, slot, tum_text(poses, model.name()).as_bytes())?;
     }
     if let Some(slot) = slots.points {
-        let cloud = output::points_cloud(loaded, adjusted)?;
+        let cloud = points_cloud(loaded, adjusted)?;
         out::stage(outputs, slot, points::to_string(&cloud)?.as_bytes())?;
     }
     Ok(())

@@ -27,6 +27,7 @@ pub(crate) mod quality;
 pub(crate) mod residual;
 pub(crate) mod rig;
 pub mod select;
+pub mod summary;
 pub mod text;
 
 mod pipeline;

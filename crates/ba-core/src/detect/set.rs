@@ -32,6 +32,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
+mod cameras;
+
+pub use cameras::cameras_from_args;
+
 use super::board::Board;
 use super::error::DetectError;
 use super::load::{image_size, read_gray};

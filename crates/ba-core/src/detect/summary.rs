@@ -1,5 +1,7 @@
-//! `bacal.detect-summary/1` (docs/FORMATS.md): what a detection over a set of images found.
+//! `bacal.detect-summary/1` (docs/FORMATS.md): what a detection over a set of images found;
+//! and the same as readable text ([`summary_text`]).
 
+use std::fmt::Write as _;
 use std::path::Path;
 
 use serde_json::{Value, json};
@@ -63,4 +65,50 @@ pub fn summary_value(set: &DetectedSet, output: Option<&Path>, debug: Option<&Pa
         "not_found": not_found,
         "unmatched": unmatched,
     })
+}
+
+/// The readable summary of a detection (what `bacal detect` prints on stderr): the board, how
+/// many images it was found in, per camera, the unmatched images and the totals.
+pub fn summary_text(set: &DetectedSet) -> String {
+    let mut s = String::new();
+    let obs = &set.observations;
+    let _ = writeln!(
+        s,
+        "detect: {} ({}) found in {} of {} images",
+        set.board.describe(),
+        set.board.spec,
+        set.found(),
+        set.images.len()
+    );
+    for (ci, c) in obs.cameras.iter().enumerate() {
+        let n = set.images.iter().filter(|r| r.camera == ci).count();
+        let found = obs
+            .frames
+            .iter()
+            .flat_map(|f| &f.views)
+            .filter(|v| v.camera.index() == ci)
+            .count();
+        let _ = writeln!(
+            s,
+            "  camera \"{}\" ({}×{}): found in {found} of {n} images",
+            c.name, c.width, c.height
+        );
+    }
+    for u in &set.unmatched {
+        let _ = writeln!(
+            s,
+            "  unmatched: {} (frame {}: no image from {})",
+            u.path.display(),
+            u.frame,
+            u.missing.join(", ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  {} frames, {} views, {} points",
+        obs.frames.len(),
+        obs.frames.iter().map(|f| f.views.len()).sum::<usize>(),
+        obs.num_image_points()
+    );
+    s
 }

@@ -171,6 +171,30 @@ impl SolveSummary {
     pub fn to_json_string(&self) -> String {
         json::to_pretty_string(&self.to_value())
     }
+
+    /// The document `bacal adjust --json` prints for a BAL problem: [`SolveSummary::from_report`]
+    /// with the added `linear_solver`, `message` and `iterations_log`
+    /// (`[{"iteration", "cost", "cumulative_time_s"}]`, iteration 0 = the start).
+    pub fn report_value(r: &crate::solver::SolveReport, loss: crate::solver::Loss) -> Value {
+        let mut v = Self::from_report(r, loss).to_value();
+        if let Value::Object(m) = &mut v {
+            m.insert(
+                "linear_solver".into(),
+                serde_json::json!(r.linear_solver.name()),
+            );
+            m.insert("message".into(), serde_json::json!(r.message));
+            m.insert(
+                "iterations_log".into(),
+                Value::Array(
+                    r.history
+                        .iter()
+                        .map(|h| serde_json::json!({"iteration": h.iteration, "cost": h.cost, "cumulative_time_s": h.cumulative_time_s}))
+                        .collect(),
+                ),
+            );
+        }
+        v
+    }
 }
 
 fn number_or_nan(node: &Node<'_, '_>, key: &str) -> Result<f64> {

@@ -83,6 +83,31 @@ pub enum Intrinsics {
     },
 }
 
+impl Intrinsics {
+    /// Refined, holding the parameters named in `fixed` (names of `camera`'s model, e.g.
+    /// `k3`, `p1`); an unknown name is an [`Error::InvalidArgument`] about `what` (the caller's
+    /// name for the list, e.g. `--fix-intrinsics`) listing the model's parameters.
+    pub fn refine_holding(fixed: &[String], camera: &Camera, what: &str) -> Result<Self> {
+        let names = camera.param_names();
+        let fixed = fixed
+            .iter()
+            .map(|n| {
+                names.iter().position(|m| m == n).ok_or_else(|| {
+                    Error::invalid_argument(
+                        what,
+                        format!(
+                            "`{n}` is not a parameter of the {} model ({})",
+                            camera.model_name(),
+                            names.join(", ")
+                        ),
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Intrinsics::Refine { fixed })
+    }
+}
+
 /// Options of [`build`].
 #[derive(Debug, Clone)]
 pub struct BuildOptions {

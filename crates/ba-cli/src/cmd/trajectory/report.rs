@@ -1,59 +1,10 @@
-//! What the moving-camera path of `bacal adjust` prints: the progress of the spacing searches,
-//! the summary, the `--compare` table (stderr), and the `bacal.solve-summary/1` document with its
-//! added fields (stdout).
+//! What the moving-camera path of `bacal adjust` prints on stderr: the progress of the spacing
+//! searches, the summary and the `--compare` table (the documents on stdout are
+//! [`ba_spline::adjust::report`]'s).
 
-use ba_core::io::summary::SolveSummary;
-use ba_core::solver::Loss;
-use ba_spline::adjust::compare::{ModelRun, frames_estimated};
-use ba_spline::adjust::{Adjusted, Model, MovingCamera, PoseErrors, SpacingChoice, Trajectory};
-use serde_json::{Value, json};
-
-pub(super) fn label(model: &Model) -> String {
-    match model {
-        Model::BSpline {
-            knot_spacing_s,
-            position_knot_spacing_s,
-        } if knot_spacing_s != position_knot_spacing_s => {
-            format!("bspline ({knot_spacing_s:.4} s, positions {position_knot_spacing_s:.4} s)")
-        }
-        Model::BSpline { knot_spacing_s, .. } => format!("bspline ({knot_spacing_s:.4} s)"),
-        m => m.name().to_string(),
-    }
-}
-
-/// The spacing fields of a B-spline model for the JSON outputs.
-fn insert_spacings(m: &mut serde_json::Map<String, Value>, model: &Model) {
-    if let Model::BSpline {
-        knot_spacing_s,
-        position_knot_spacing_s,
-    } = model
-    {
-        m.insert("knot_spacing_s".into(), json!(knot_spacing_s));
-        m.insert(
-            "position_knot_spacing_s".into(),
-            json!(position_knot_spacing_s),
-        );
-    }
-}
-
-pub(super) fn curve_value(choice: &SpacingChoice) -> Value {
-    Value::Array(
-        choice
-            .trials
-            .iter()
-            .map(|t| {
-                json!({
-                    "knot_spacing_s": t.knot_spacing_s,
-                    "controls": t.controls,
-                    "pose_parameters": t.pose_parameters,
-                    "train_rms_px": finite(t.train_rms_px),
-                    "heldout_rms_px": finite(t.heldout_rms_px),
-                    "refused": t.refused,
-                })
-            })
-            .collect(),
-    )
-}
+use ba_spline::adjust::compare::ModelRun;
+use ba_spline::adjust::report::label;
+use ba_spline::adjust::{Adjusted, Model, MovingCamera, SpacingChoice, Trajectory};
 
 pub(super) fn print_curve(choice: &SpacingChoice, frames: usize, what: &str) {
     let rule = if choice.tolerance > 0.0 {
@@ -90,79 +41,6 @@ pub(super) fn print_curve(choice: &SpacingChoice, frames: usize, what: &str) {
             ),
         }
     }
-}
-
-pub(super) fn summary_value(data: &MovingCamera, a: &Adjusted, loss: Loss, model: &Model) -> Value {
-    let r = &a.report;
-    // Reprojection figures over the image observations only (the prior's residuals excluded).
-    let summary = SolveSummary {
-        initial_rms_px: a.initial_reprojection.rms_px,
-        final_rms_px: a.reprojection.rms_px,
-        observations: a.reprojection.count as u64,
-        ..SolveSummary::from_report(r, loss)
-    };
-    let mut v = summary.to_value();
-    if let Value::Object(m) = &mut v {
-        m.insert("model".into(), json!(model.name()));
-        insert_spacings(m, model);
-        if let Some(p) = a.problem.motion_prior {
-            m.insert(
-                "motion_prior".into(),
-                json!({"sigma_acc": p.sigma_acc, "sigma_angacc_rad": p.sigma_angacc}),
-            );
-        }
-        m.insert("linear_solver".into(), json!(r.linear_solver.name()));
-        m.insert("message".into(), json!(r.message));
-        m.insert("gauge".into(), json!(a.problem.gauge));
-        let excluded: Vec<&str> = a
-            .problem
-            .excluded
-            .frames
-            .iter()
-            .map(|&f| data.frames[f].name.as_str())
-            .collect();
-        m.insert("frames_estimated".into(), json!(frames_estimated(data, a)));
-        m.insert("excluded_frames".into(), json!(excluded));
-        m.insert("warnings".into(), json!(a.warnings));
-        m.insert("wall_time_s".into(), json!(a.time_s));
-    }
-    v
-}
-
-pub(super) fn errors_value(e: &PoseErrors) -> Value {
-    json!({
-        "frames": e.frames,
-        "position_rms": e.position_rms,
-        "angle_rms_deg": e.angle_rms_rad.to_degrees(),
-        "alignment_scale": e.alignment.scale,
-    })
-}
-
-pub(super) fn row_value(data: &MovingCamera, r: &ModelRun) -> Value {
-    let mut v = json!({"model": r.model.name()});
-    if let Value::Object(m) = &mut v {
-        insert_spacings(m, &r.model);
-        match &r.result {
-            Ok(a) => {
-                m.insert("final_rms_px".into(), json!(a.reprojection.rms_px));
-                m.insert("pose_parameters".into(), json!(a.report.pose_parameters));
-                m.insert("iterations".into(), json!(a.report.iterations));
-                m.insert("time_s".into(), json!(a.time_s));
-                m.insert("termination".into(), json!(a.report.termination.name()));
-                m.insert("frames_estimated".into(), json!(frames_estimated(data, a)));
-            }
-            Err(e) => {
-                m.insert("error".into(), json!(e.to_string()));
-            }
-        }
-        if let Some((own, common)) = &r.errors {
-            m.insert("pose_errors".into(), errors_value(own));
-            if let Some(c) = common {
-                m.insert("pose_errors_common_frames".into(), errors_value(c));
-            }
-        }
-    }
-    v
 }
 
 pub(super) fn print_summary(a: &Adjusted, model: &Model) {
@@ -232,10 +110,6 @@ pub(super) fn print_table(rows: &[ModelRun], frames: usize) {
             Err(e) => eprintln!("{:<22} failed: {e}", label(&r.model)),
         }
     }
-}
-
-fn finite(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
 }
 
 /// The warnings and summary of the main (last) run, the other runs' warnings, and the table.

@@ -1,10 +1,12 @@
-//! What `bacal calibrate` prints: the readable summary (stderr) and the `--json` document
-//! (`bacal.solve-summary/1` with an added `"calibration"` object, stdout).
+//! The reports of a calibration: the readable summary ([`summary_text`], what `bacal
+//! calibrate` prints on stderr) and the document builder [`summary_json`]: a
+//! `bacal.solve-summary/1` of the final solve with an added `"calibration"` object (fields in
+//! `docs/FORMATS.md`), what `bacal calibrate --json` prints on stdout.
 
 use std::fmt::Write as _;
 
-use ba_core::calib::Calibrated;
-use ba_core::io::summary::{SolveSummary, Timings};
+use super::{Calibrated, CameraResult};
+use crate::io::summary::{SolveSummary, Timings};
 use serde_json::{Map, Value, json};
 
 fn fmt_value(x: f64) -> String {
@@ -25,12 +27,24 @@ fn fmt_sigma(x: f64) -> String {
     }
 }
 
-/// The readable summary printed on stderr.
+/// The readable summary of a calibration: the solve, σ0 and the normal matrix, each camera's
+/// parameters with their σ (and its pose in the rig), the model selection, the strong
+/// correlations, the RMS per view and the `worst` largest residuals.
 pub fn summary_text(cal: &Calibrated, worst: usize) -> String {
+    let mut s = solve_text(cal);
+    let units = cal.data.units.as_deref().unwrap_or("units");
+    for c in &cal.cameras {
+        camera_text(&mut s, c, units);
+    }
+    details_text(&mut s, cal, worst);
+    s
+}
+
+/// The solve's lines: sizes, termination, RMS, σ0, the normal matrix.
+fn solve_text(cal: &Calibrated) -> String {
     let mut s = String::new();
     let d = &cal.data;
     let r = &cal.report;
-    let units = d.units.as_deref().unwrap_or("units");
     let used_frames = cal
         .frames
         .iter()
@@ -74,7 +88,12 @@ pub fn summary_text(cal: &Calibrated, worst: usize) -> String {
             let _ = writeln!(s, "  normal matrix: too large for the condition number");
         }
     }
-    for c in &cal.cameras {
+    s
+}
+
+/// One camera's lines: its parameters with their σ and its pose in the rig.
+fn camera_text(s: &mut String, c: &CameraResult, units: &str) {
+    {
         let _ = writeln!(
             s,
             "\ncamera \"{}\" ({}, {}×{}): RMS {} px, {} views, {} points",
@@ -117,6 +136,11 @@ pub fn summary_text(cal: &Calibrated, worst: usize) -> String {
             let _ = writeln!(s, "  reference camera (rig frame)");
         }
     }
+}
+
+/// The model selection, correlations, RMS per view, worst observations and the warning count.
+fn details_text(s: &mut String, cal: &Calibrated, worst: usize) {
+    let d = &cal.data;
     if !cal.selection.is_empty() {
         let _ = writeln!(s, "\nmodel selection (α = {}):", cal.options.significance);
         for st in &cal.selection {
@@ -159,10 +183,56 @@ pub fn summary_text(cal: &Calibrated, worst: usize) -> String {
     if !cal.warnings.is_empty() {
         let _ = writeln!(s, "\n{} warning(s), listed above.", cal.warnings.len());
     }
-    s
 }
 
-/// `bacal.solve-summary/1` of the final solve, with a `"calibration"` object.
+fn finite(x: f64) -> Value {
+    if x.is_finite() { json!(x) } else { Value::Null }
+}
+
+/// A camera's object of `"calibration"."cameras"`: model, intrinsics, σ, fixed parameters,
+/// RMS, views, points and (not the reference camera) baseline and rotation.
+fn camera_value(c: &CameraResult) -> Value {
+    let names = c.setup.family.param_names();
+    let params = c.camera.params();
+    let mut intr = Map::new();
+    let mut std = Map::new();
+    let mut fixed = Vec::new();
+    for ((n, v), sd) in names.iter().zip(&params).zip(&c.std) {
+        intr.insert((*n).into(), finite(*v));
+        match sd {
+            Some(sd) => {
+                std.insert((*n).into(), finite(*sd));
+            }
+            None => fixed.push(json!(n)),
+        }
+    }
+    let mut m = Map::new();
+    m.insert("model".into(), json!(c.setup.family.name()));
+    m.insert("model_spec".into(), json!(c.setup.spec.spec_string()));
+    m.insert("intrinsics".into(), Value::Object(intr));
+    m.insert("std".into(), Value::Object(std));
+    m.insert("fixed".into(), Value::Array(fixed));
+    m.insert("rms_px".into(), c.rms_px.map_or(Value::Null, finite));
+    m.insert("views".into(), json!(c.views));
+    m.insert("points".into(), json!(c.points));
+    if let (Some((b, sb)), Some((rot, sr))) = (c.baseline, c.rotation_rad) {
+        m.insert(
+            "baseline".into(),
+            json!({"value": finite(b), "std": finite(sb)}),
+        );
+        m.insert(
+            "rotation_deg".into(),
+            json!({"value": finite(rot.to_degrees()), "std": finite(sr.to_degrees())}),
+        );
+    }
+    Value::Object(m)
+}
+
+/// The `bacal calibrate --json` document: the `bacal.solve-summary/1` of the final solve (its
+/// initial figures and timings over every stage of the staged solve, the RMS of the final
+/// model) with an added `"calibration"` object (RMS, σ0, redundancy, condition number, rank,
+/// the cameras, the model selection, correlations, RMS per view, the `worst` largest
+/// residuals, excluded views, warnings and notes).
 pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
     let r = &cal.report;
     let t = &cal.totals;
@@ -180,43 +250,9 @@ pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
         ..SolveSummary::from_report(r, loss)
     };
     let d = &cal.data;
-    let finite = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
     let mut cameras = Map::new();
     for c in &cal.cameras {
-        let names = c.setup.family.param_names();
-        let params = c.camera.params();
-        let mut intr = Map::new();
-        let mut std = Map::new();
-        let mut fixed = Vec::new();
-        for ((n, v), sd) in names.iter().zip(&params).zip(&c.std) {
-            intr.insert((*n).into(), finite(*v));
-            match sd {
-                Some(sd) => {
-                    std.insert((*n).into(), finite(*sd));
-                }
-                None => fixed.push(json!(n)),
-            }
-        }
-        let mut m = Map::new();
-        m.insert("model".into(), json!(c.setup.family.name()));
-        m.insert("model_spec".into(), json!(c.setup.spec.spec_string()));
-        m.insert("intrinsics".into(), Value::Object(intr));
-        m.insert("std".into(), Value::Object(std));
-        m.insert("fixed".into(), Value::Array(fixed));
-        m.insert("rms_px".into(), c.rms_px.map_or(Value::Null, finite));
-        m.insert("views".into(), json!(c.views));
-        m.insert("points".into(), json!(c.points));
-        if let (Some((b, sb)), Some((rot, sr))) = (c.baseline, c.rotation_rad) {
-            m.insert(
-                "baseline".into(),
-                json!({"value": finite(b), "std": finite(sb)}),
-            );
-            m.insert(
-                "rotation_deg".into(),
-                json!({"value": finite(rot.to_degrees()), "std": finite(sr.to_degrees())}),
-            );
-        }
-        cameras.insert(c.name.clone(), Value::Object(m));
+        cameras.insert(c.name.clone(), camera_value(c));
     }
     let views: Vec<Value> = cal
         .view_stats()

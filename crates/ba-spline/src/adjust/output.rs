@@ -1,4 +1,6 @@
-//! Writing an adjusted trajectory: `bacal.trajectory/1` JSON, TUM text and `bacal.points/1`.
+//! The outputs of an adjusted trajectory: the `bacal.trajectory/1` document, TUM text and the
+//! adjusted points as `bacal.points/1` (the bytes; the caller writes them, e.g. through
+//! [`ba_core::io::commit`]).
 //!
 //! TUM (the TUM RGB-D benchmark's trajectory format): one line per pose,
 //! `time tx ty tz qx qy qz qw`, seconds, the data's length unit and a unit quaternion with the
@@ -8,17 +10,16 @@
 
 use std::fmt::Write as _;
 
-use anyhow::Context;
 use ba_core::geometry::Pose;
 use ba_core::io::json::{number, numbers};
 use ba_core::io::points::{PointCloud, ReconstructedPoint};
 use ba_core::io::pose;
-use ba_spline::adjust::{Adjusted, MovingCamera, Trajectory};
-use ba_spline::knots::UniformKnots;
+use ba_core::{Error, Result};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::{Map, Value, json};
 
-use ba_spline::adjust::Loaded;
+use super::{Adjusted, Loaded, MovingCamera, Trajectory};
+use crate::knots::UniformKnots;
 
 /// The `"format"` of trajectory documents.
 pub const FORMAT: &str = "bacal.trajectory/1";
@@ -38,15 +39,17 @@ pub fn sampled_poses(
     data: &MovingCamera,
     trajectory: &Trajectory,
     rate_hz: Option<f64>,
-) -> anyhow::Result<Vec<TimedPose>> {
+) -> Result<Vec<TimedPose>> {
     let mut times = Vec::with_capacity(data.frames.len());
     for f in &data.frames {
         match f.time_s {
             Some(t) => times.push(t),
-            None => anyhow::bail!(
-                "--tum and --rate need a time for every frame; frame \"{}\" has none",
-                f.name
-            ),
+            None => {
+                return Err(Error::invalid_argument(
+                    "--tum and --rate",
+                    format!("need a time for every frame; frame \"{}\" has none", f.name),
+                ));
+            }
         }
     }
     let mut at_frames = Vec::new();
@@ -62,7 +65,7 @@ pub fn sampled_poses(
         return Ok(at_frames);
     };
     let (Some(first), Some(last)) = (at_frames.first(), at_frames.last()) else {
-        anyhow::bail!("no frame was estimated");
+        return Err(Error::NoResult("no frame was estimated".into()));
     };
     let (first, last) = (first.time_s, last.time_s);
     let n = ((last - first) * rate + 1e-9).floor() as usize + 1;
@@ -73,7 +76,7 @@ pub fn sampled_poses(
             time_s: t,
             cam_from_world: trajectory
                 .pose_at(t, &times)
-                .with_context(|| format!("the pose at {t} s"))?,
+                .map_err(|e| e.during(format!("the pose at {t} s")))?,
         });
     }
     Ok(out)
@@ -103,8 +106,8 @@ fn timed_controls<T>(
     items: &[T],
     name: &str,
     key: &str,
-    value: impl Fn(&T, &dyn Fn() -> String) -> anyhow::Result<Value>,
-) -> anyhow::Result<Value> {
+    value: impl Fn(&T, &dyn Fn() -> String) -> Result<Value>,
+) -> Result<Value> {
     let list = items
         .iter()
         .enumerate()
@@ -115,21 +118,23 @@ fn timed_controls<T>(
             entry.insert(key.into(), value(item, &what)?);
             Ok(Value::Object(entry))
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>>>()?;
     Ok(Value::Array(list))
 }
 
-fn pose_value(p: &Pose, what: &dyn Fn() -> String) -> anyhow::Result<Value> {
-    Ok(pose::write(p, what)?)
+fn pose_value(p: &Pose, what: &dyn Fn() -> String) -> Result<Value> {
+    pose::write(p, what)
 }
 
-/// The `bacal.trajectory/1` document of an adjustment.
+/// The `bacal.trajectory/1` document of an adjustment (its format is specified in
+/// `docs/FORMATS.md`): the camera, the trajectory's own parameters, the frames, the samples at
+/// a rate (if given), the points, the warnings and `summary` (a `bacal.solve-summary/1`).
 pub fn trajectory_value(
     loaded: &Loaded,
     adjusted: &Adjusted,
     samples: Option<(f64, &[TimedPose])>,
     summary: Value,
-) -> anyhow::Result<Value> {
+) -> Result<Value> {
     let data = &loaded.data;
     let solution = &adjusted.solution;
     let mut root = Map::new();
@@ -138,7 +143,40 @@ pub fn trajectory_value(
     if let Some(u) = &loaded.units {
         root.insert("units".into(), u.clone().into());
     }
-    let camera = solution.camera;
+    root.insert("camera".into(), camera_value(loaded, adjusted)?);
+    insert_trajectory(&mut root, &solution.trajectory)?;
+    root.insert("frames".into(), frames_value(data, adjusted)?);
+    if let Some((rate, poses)) = samples {
+        let list = poses
+            .iter()
+            .map(|p| {
+                let what = || format!("sample at {} s", p.time_s);
+                Ok(json!({"time": number(p.time_s, &what)?, "cam_from_world": pose_value(&p.cam_from_world, &what)?}))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        root.insert(
+            "samples".into(),
+            json!({"rate_hz": number(rate, &|| "rate".into())?, "poses": list}),
+        );
+    }
+    let mut points = Map::new();
+    for (p, x) in data.points.iter().zip(&solution.points) {
+        if let Some(x) = x {
+            points.insert(
+                p.id.to_string(),
+                numbers(x.as_slice(), &|| format!("point {}", p.id))?,
+            );
+        }
+    }
+    root.insert("points".into(), Value::Object(points));
+    root.insert("warnings".into(), json!(adjusted.warnings));
+    root.insert("summary".into(), summary);
+    Ok(Value::Object(root))
+}
+
+/// `"camera"`: name, size, model and intrinsics.
+fn camera_value(loaded: &Loaded, adjusted: &Adjusted) -> Result<Value> {
+    let camera = adjusted.solution.camera;
     let mut intrinsics = Map::new();
     for (n, v) in camera.param_names().iter().zip(camera.params()) {
         intrinsics.insert((*n).to_string(), number(v, &|| "intrinsics".into())?);
@@ -151,8 +189,13 @@ pub fn trajectory_value(
     }
     cam.insert("model".into(), camera.model_name().into());
     cam.insert("intrinsics".into(), Value::Object(intrinsics));
-    root.insert("camera".into(), Value::Object(cam));
-    match &solution.trajectory {
+    Ok(Value::Object(cam))
+}
+
+/// The model's own fields: knots and controls of a B-spline, coefficients of the natural
+/// spline, nothing for per-frame poses.
+fn insert_trajectory(root: &mut Map<String, Value>, trajectory: &Trajectory) -> Result<()> {
+    match trajectory {
         Trajectory::BSpline(s) => {
             let (rk, pk) = (s.rotation_knots(), s.position_knots());
             root.insert(
@@ -173,12 +216,11 @@ pub fn trajectory_value(
                 root.insert("controls".into(), list);
             }
             let rotation = |q: &UnitQuaternion<f64>, what: &dyn Fn() -> String| {
-                Ok(numbers(&[q.w, q.i, q.j, q.k], what)?)
+                numbers(&[q.w, q.i, q.j, q.k], what)
             };
             let list = timed_controls(rk, s.rotations(), "control rotation", "rotation", rotation)?;
             root.insert("rotation_controls".into(), list);
-            let centre =
-                |c: &Vector3<f64>, what: &dyn Fn() -> String| Ok(numbers(c.as_slice(), what)?);
+            let centre = |c: &Vector3<f64>, what: &dyn Fn() -> String| numbers(c.as_slice(), what);
             let list = timed_controls(pk, s.centres(), "control centre", "centre", centre)?;
             root.insert("position_controls".into(), list);
         }
@@ -195,6 +237,12 @@ pub fn trajectory_value(
         }
         Trajectory::PerFrame(_) => {}
     }
+    Ok(())
+}
+
+/// `"frames"`: id, time, pose (or `"excluded"`), points and RMS of every frame.
+fn frames_value(data: &MovingCamera, adjusted: &Adjusted) -> Result<Value> {
+    let solution = &adjusted.solution;
     let per_frame = solution.per_frame_reprojection(data)?;
     let counts = data.points_per_frame();
     let mut frames = Vec::with_capacity(data.frames.len());
@@ -219,38 +267,12 @@ pub fn trajectory_value(
         }
         frames.push(Value::Object(m));
     }
-    root.insert("frames".into(), Value::Array(frames));
-    if let Some((rate, poses)) = samples {
-        let list = poses
-            .iter()
-            .map(|p| {
-                let what = || format!("sample at {} s", p.time_s);
-                Ok(json!({"time": number(p.time_s, &what)?, "cam_from_world": pose_value(&p.cam_from_world, &what)?}))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        root.insert(
-            "samples".into(),
-            json!({"rate_hz": number(rate, &|| "rate".into())?, "poses": list}),
-        );
-    }
-    let mut points = Map::new();
-    for (p, x) in data.points.iter().zip(&solution.points) {
-        if let Some(x) = x {
-            points.insert(
-                p.id.to_string(),
-                numbers(x.as_slice(), &|| format!("point {}", p.id))?,
-            );
-        }
-    }
-    root.insert("points".into(), Value::Object(points));
-    root.insert("warnings".into(), json!(adjusted.warnings));
-    root.insert("summary".into(), summary);
-    Ok(Value::Object(root))
+    Ok(Value::Array(frames))
 }
 
 /// The adjusted points as `bacal.points/1` in the world frame, with each point's RMS and
 /// number of views.
-pub fn points_cloud(loaded: &Loaded, adjusted: &Adjusted) -> anyhow::Result<PointCloud> {
+pub fn points_cloud(loaded: &Loaded, adjusted: &Adjusted) -> Result<PointCloud> {
     let data = &loaded.data;
     let per_point = adjusted.solution.per_point_reprojection(data)?;
     let points = data
