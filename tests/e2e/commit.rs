@@ -322,3 +322,36 @@ fn sigint_and_sigkill_during_a_write_leave_the_old_output_and_no_temporary() {
     assert_eq!(names_in(&work), vec!["points.json"]);
     assert_eq!(read_json(&out)["format"], "bacal.points/1");
 }
+
+#[test]
+fn detect_refuses_outputs_that_are_input_images_before_reading_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Not even images: the refusal comes before any image is read.
+    let cam = d.join("dbg/cam0");
+    std::fs::create_dir_all(&cam).unwrap();
+    let img = cam.join("a.png");
+    old(&img);
+    let board = ["--board", "chessboard:9x6:25mm"];
+    let r = run(&["detect", s(&img), board[0], board[1], "--output", s(&img)]);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("--output: "), "{}", stderr(&r));
+    assert!(stderr(&r).contains("is an input"), "{}", stderr(&r));
+    // --debug-images DIR would write DIR/cam0/a.png over the input.
+    let out = d.join("obs.json");
+    let r = run(&[
+        "detect",
+        s(&img),
+        board[0],
+        board[1],
+        "--output",
+        s(&out),
+        "--debug-images",
+        s(&d.join("dbg")),
+    ]);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("--debug-images: "), "{}", stderr(&r));
+    assert_old(&img);
+    assert!(!out.exists());
+    assert!(temporaries(d).is_empty() && temporaries(&cam).is_empty());
+}

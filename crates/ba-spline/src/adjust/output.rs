@@ -298,3 +298,54 @@ pub fn points_cloud(loaded: &Loaded, adjusted: &Adjusted) -> Result<PointCloud> 
         points,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::adjust::Intrinsics;
+    use ba_core::camera::Camera;
+
+    #[test]
+    fn tum_lines_are_world_from_camera_with_the_scalar_last() {
+        // The camera 2 units along +x of the world, rotated 90° about z.
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let cam_from_world = Pose::new(q, Vector3::new(2.0, 0.0, 0.0)).inverse();
+        let text = tum_text(
+            &[TimedPose {
+                time_s: 0.5,
+                cam_from_world,
+            }],
+            "per-frame",
+        );
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "# bacal per-frame trajectory: world_from_camera");
+        let v: Vec<f64> = lines[2].split(' ').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v.len(), 8);
+        assert!((v[0] - 0.5).abs() < 1e-12);
+        // The camera centre in the world, then the inverse rotation (qx qy qz qw).
+        assert!((v[1] - 2.0).abs() < 1e-9 && v[2].abs() < 1e-9 && v[3].abs() < 1e-9);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!(v[4].abs() < 1e-12 && v[5].abs() < 1e-12);
+        assert!(
+            (v[6] - h).abs() < 1e-12 && (v[7] - h).abs() < 1e-12,
+            "{v:?}"
+        );
+    }
+
+    #[test]
+    fn held_intrinsics_are_named_by_the_model() {
+        let cam =
+            Camera::from_name_and_params("pinhole", &[500.0, 500.0, 320.0, 240.0], 640, 480, None)
+                .unwrap();
+        let held = ["cy".to_string(), "fx".to_string()];
+        assert_eq!(
+            Intrinsics::refine_holding(&held, &cam, "--fix-intrinsics").unwrap(),
+            Intrinsics::Refine { fixed: vec![3, 0] }
+        );
+        let err = Intrinsics::refine_holding(&["k9".into()], &cam, "--fix-intrinsics").unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--fix-intrinsics: `k9` is not a parameter of the pinhole model (fx, fy, cx, cy)"
+        );
+    }
+}
