@@ -77,11 +77,15 @@ BINS = [
 ]
 
 
-def scenes_for(target_kind, views, seed0):
+def scenes_for(target_kind, views, seed0, groups=None):
     scenes = []
-    rng = random.Random(seed0)
     for bi, (group, label, o) in enumerate(BINS):
+        # One random stream per bin: a bin's views do not change with --groups or the bins
+        # before it.
+        rng = random.Random(seed0 * 1000 + bi)
         for v in range(views):
+            if groups is not None and group not in groups:
+                continue
             tilt = o.get("tilt", (0.0, 25.0))
             depth = o.get("depth", (480.0, 560.0))
             lens = o.get("lens") or brown(o.get("k1", -0.1))
@@ -184,8 +188,8 @@ class Stat:
                 "median_seconds": float(np.median(self.seconds)) if self.seconds else None}
 
 
-def study_chessboard(dirname, views, seed):
-    scenes = scenes_for("chessboard", views, seed)
+def study_chessboard(dirname, views, seed, groups):
+    scenes = scenes_for("chessboard", views, seed, groups)
     with open(os.path.join(dirname, "scenes.json"), "w") as f:
         json.dump(scenes, f)
     run_example(["render", os.path.join(dirname, "scenes.json"), dirname])
@@ -214,8 +218,8 @@ def study_chessboard(dirname, views, seed):
     return stats, skipped, methods
 
 
-def study_aprilgrid(dirname, views, seed):
-    scenes = [s for s in scenes_for("aprilgrid", views, seed)]
+def study_aprilgrid(dirname, views, seed, groups):
+    scenes = scenes_for("aprilgrid", views, seed, groups)
     with open(os.path.join(dirname, "scenes.json"), "w") as f:
         json.dump(scenes, f)
     run_example(["render", os.path.join(dirname, "scenes.json"), dirname])
@@ -261,11 +265,16 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="/tmp/bacal-detection-study")
     ap.add_argument("--targets", default="chessboard,aprilgrid")
+    ap.add_argument("--groups", help="only these bin groups (comma-separated, e.g. tilt,clean)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of tables")
     args = ap.parse_args()
     if args.views < 1:
         ap.error("--views must be >= 1")
     kinds = args.targets.split(",")
+    known = sorted({g for g, _, _ in BINS})
+    groups = None if args.groups is None else set(args.groups.split(","))
+    if groups is not None and not groups <= set(known):
+        ap.error(f"--groups: a comma-separated subset of {','.join(known)}")
     if any(k not in ("chessboard", "aprilgrid") for k in kinds):
         ap.error("--targets: chessboard and/or aprilgrid")
     report = {}
@@ -273,7 +282,7 @@ def main():
     if "chessboard" in kinds:
         d = os.path.join(args.out, "chessboard")
         os.makedirs(d, exist_ok=True)
-        stats, skipped, methods = study_chessboard(d, args.views, args.seed)
+        stats, skipped, methods = study_chessboard(d, args.views, args.seed, groups)
         report["chessboard"] = [{"group": g, "bin": l, "skipped": skipped[b],
                                  **{m: stats[(b, m)].summary() for m in methods}}
                                 for b, (g, l, _) in enumerate(BINS)]
@@ -283,18 +292,20 @@ def main():
                      "found | mean | max | OpenCV SB found | mean | max |")
         lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for b, (g, l, _) in enumerate(BINS):
+            if stats[(b, "bacal")].views == 0 and not skipped[b]:
+                continue
             cells = [g, l + (f" ({skipped[b]} off-image skipped)" if skipped[b] else "")]
             for m in methods:
                 cells += stats[(b, m)].cells()
             lines.append("| " + " | ".join(cells) + " |")
-        times = {m: np.median(sum((stats[(b, m)].seconds for b in range(len(BINS))), []))
+        times = {m: np.median(sum((stats[(b, m)].seconds for b in range(len(BINS))), []) or [0])
                  for m in methods}
         lines.append("\nmedian time per image (s): " +
                      ", ".join(f"{m} {t:.4f}" for m, t in times.items()) + "\n")
     if "aprilgrid" in kinds:
         d = os.path.join(args.out, "aprilgrid")
         os.makedirs(d, exist_ok=True)
-        per_bin = study_aprilgrid(d, args.views, args.seed + 1)
+        per_bin = study_aprilgrid(d, args.views, args.seed + 1, groups)
         report["aprilgrid"] = []
         lines.append(f"AprilGrid {AG['cols']}x{AG['rows']} tags (36h11, spacing 0.3), {W}x{H}, "
                      f"{args.views} views per bin\n")
@@ -303,6 +314,8 @@ def main():
         lines.append("|---|---|---|---|---|---|---|---|---|")
         for b, (g, l, _) in enumerate(BINS):
             x = per_bin[b]
+            if x["views"] == 0:
+                continue
             rate = f"{x['found']}/{x['visible']}"
             bm, bx = fmt_err(x["bacal"])
             rm, rx = fmt_err(x["raw"])

@@ -49,15 +49,16 @@ pub struct ChessboardOptions {
     /// Half-width in pixels of the sub-pixel refinement window: 11, a 23×23 window, as
     /// OpenCV's `cornerSubPix(img, corners, (11, 11), …)` in OpenCV's calibration sample and
     /// in `scripts/detect_corners.py` (OpenCV's `winSize` *is* the half-width). Where the
-    /// board's squares are smaller than the window, it shrinks to `d`, the local distance
-    /// between parallel grid lines (never below 2).
+    /// board's squares are small it shrinks with `d`, the local distance between parallel
+    /// grid lines, as [`Refinement`] says (never below 2).
     pub refine_half_width: usize,
     /// Largest number of refinement steps (OpenCV's `TermCriteria` count, 30).
     pub refine_max_iterations: usize,
     /// The refinement stops when a step is shorter than this, in pixels (OpenCV's
     /// `TermCriteria` epsilon, 1e-3).
     pub refine_epsilon: f64,
-    /// The final sub-pixel refinement (default [`Refinement::GradientOrthogonality`], OpenCV's).
+    /// The final sub-pixel refinement (default [`Refinement::LocalWindow`]: OpenCV's, in a
+    /// window that does not reach the next corners).
     pub refinement: Refinement,
     /// σ (pixels) of the Gaussian blur before the saddle response and the junction test.
     pub blur_sigma: f64,
@@ -69,10 +70,21 @@ pub struct ChessboardOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Refinement {
-    /// OpenCV's `cornerSubPix` (gradient orthogonality, bilinear window): the same corners as
-    /// OpenCV to a few thousandths of a pixel; on sharp edges its bilinear sampling biases a
+    /// OpenCV's `cornerSubPix` (gradient orthogonality, bilinear window) with OpenCV's window
+    /// wherever it fits within `d` (half-width ≤ `d`): the same corners as OpenCV to a few
+    /// thousandths of a pixel, also where that window spans the next corners and slides; on sharp edges its bilinear sampling biases a
     /// corner by 0.02–0.05 px depending on its sub-pixel phase.
     GradientOrthogonality,
+    /// The default: gradient orthogonality as OpenCV's, in a window whose half-width is at
+    /// most half of `d`, the local distance between parallel grid lines (and at most
+    /// `refine_half_width`), so that it never reaches the next corners. Where squares are
+    /// larger than twice the window (OpenCV's stereo sample: `d` ≥ 21 px) it is OpenCV's
+    /// window; where they are foreshortened (a tilt of 60–70°) or small (a fisheye's rim),
+    /// OpenCV's 23×23 window spans the neighbouring corners and its corner slides towards
+    /// them, by up to 9 px on renders with known truth and on BoofCV's fisheye set
+    /// (`docs/detection.md` has the figures). A corner that still moves more than 0.4 `d`
+    /// from the grid's position rejects the grid (no wrong detection).
+    LocalWindow,
     /// Gradient orthogonality with a window kept clear of the next parallel edges
     /// (half-width ≤ `(d − 3)/√2`, `d` the local line spacing), then a fit of the corner's
     /// central symmetry on the image
@@ -87,7 +99,7 @@ impl Default for ChessboardOptions {
             refine_half_width: 11,
             refine_max_iterations: 30,
             refine_epsilon: 1e-3,
-            refinement: Refinement::GradientOrthogonality,
+            refinement: Refinement::LocalWindow,
             blur_sigma: 1.5,
             max_candidates: 4000,
         }
@@ -107,6 +119,11 @@ const ABSOLUTE_THRESHOLD: f32 = 0.25;
 /// uses) departs from OpenCV's 23×23 window by pixels on the fisheye set's smallest squares,
 /// where OpenCV's window spans neighbouring corners; this one keeps OpenCV's corners there.
 const WINDOW_FRACTION: f64 = 1.0;
+/// A refined corner may move at most this fraction of the local line spacing from the grid's
+/// position (the saddle peak).
+const MAX_SHIFT: f64 = 0.4;
+/// With [`Refinement::LocalWindow`] the window's half-width is at most this fraction of `d`.
+const LOCAL_WINDOW_FRACTION: f64 = 0.5;
 /// Largest window half-width of the central-symmetry refinement.
 const SYMMETRIC_HALF_WIDTH: usize = 4;
 /// At most this many seeds are grown before giving up.
@@ -256,6 +273,15 @@ fn batch_limits(corners: usize, peaks: usize) -> Vec<usize> {
     limits
 }
 
+/// The half-width `⌊(d − 3)/√2⌋` (at least 2) of a square window that stays clear of the next
+/// parallel edges, `d` pixels away, in a grid turned by any angle (3 px for the blur).
+fn clear_half_width(spacing: f64) -> usize {
+    (((spacing - 3.0) / std::f64::consts::SQRT_2)
+        .floor()
+        .max(0.0) as usize)
+        .max(2)
+}
+
 /// Numbers and refines a complete grid.
 #[allow(clippy::too_many_arguments)]
 fn finish(
@@ -306,11 +332,13 @@ fn finish(
             }
         }
         let half_width = if spacing.is_finite() {
-            // OpenCV's mode keeps OpenCV's window as long as it fits in a square; the accurate
-            // mode keeps the window clear of the next parallel edges.
+            // OpenCV's mode keeps OpenCV's window as long as it fits in a square; the local
+            // window stays within half a square of the corner; the symmetric mode keeps the
+            // window clear of the next parallel edges.
             let reach = match options.refinement {
                 Refinement::GradientOrthogonality => WINDOW_FRACTION * spacing,
-                Refinement::CentralSymmetry => (spacing - 3.0) / std::f64::consts::SQRT_2,
+                Refinement::LocalWindow => LOCAL_WINDOW_FRACTION * spacing,
+                Refinement::CentralSymmetry => clear_half_width(spacing) as f64,
             };
             options
                 .refine_half_width
@@ -319,6 +347,16 @@ fn finish(
             options.refine_half_width
         };
         let mut refined = subpix::refine(plane, p, half_width, termination);
+        // A corner that ends a large part of the spacing away from the grid's position has
+        // slid towards a neighbour: the grid is rejected rather than returned wrong. (Not in
+        // OpenCV's mode, whose window slides by design where it spans the next corners.)
+        let moved = (refined.uv - p).norm();
+        if options.refinement != Refinement::GradientOrthogonality && moved > MAX_SHIFT * spacing {
+            return Err(format!(
+                "corner {id} moved {moved:.1} px in the sub-pixel refinement, more than \
+                 {MAX_SHIFT} of the {spacing:.1}-px spacing"
+            ));
+        }
         if let Some(sharp) = &sharp {
             let hw = half_width.min(SYMMETRIC_HALF_WIDTH);
             if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw) {

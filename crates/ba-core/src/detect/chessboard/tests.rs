@@ -120,12 +120,23 @@ fn boofcv_fisheye_set_is_found_in_all_26_images_numbered_by_the_rule_near_opencv
     };
     let views = fixture_views(&fixture("boofcv-fisheye/observations.json"));
     assert_eq!(views.len(), 26);
-    let options = ChessboardOptions::default();
+    // The fixture is OpenCV's cornerSubPix with its 23×23 window, which spans the next corners
+    // on this set's smallest squares (d ≈ 12 px) and slides by up to 9 px there: OpenCV's
+    // mode reproduces it; the default (`Refinement::LocalWindow`) departs there on purpose and
+    // must find every board too.
+    let options = ChessboardOptions {
+        refinement: Refinement::GradientOrthogonality,
+        ..ChessboardOptions::default()
+    };
     let (cols, rows) = (4, 6);
     let per_image: Vec<Vec<f64>> = views
         .par_iter()
         .map(|(image, _camera, _frame, reference)| {
-            let found = find_chessboard(&load(&dir.join(image)), cols, rows, &options)
+            let img = load(&dir.join(image));
+            if let Err(e) = find_chessboard(&img, cols, rows, &ChessboardOptions::default()) {
+                panic!("{image} (default refinement): {e}");
+            }
+            let found = find_chessboard(&img, cols, rows, &options)
                 .unwrap_or_else(|e| panic!("{image}: {e}"));
             // OpenCV's own numbering flips between views (cols + rows is even); bring it to
             // the rule of `numbering` (diagonal corner 0 → corner (3, 3) points right) and
@@ -210,7 +221,18 @@ mod renders {
             refinement: Refinement::CentralSymmetry,
             ..ChessboardOptions::default()
         };
-        let found = find_chessboard(image, cols, rows, &options).unwrap_or_else(|e| panic!("{e}"));
+        errors_with(image, cols, rows, truth, &options)
+    }
+
+    /// [`errors`] with the given options.
+    fn errors_with(
+        image: &GrayImage,
+        cols: usize,
+        rows: usize,
+        truth: &[Vector2<f64>],
+        options: &ChessboardOptions,
+    ) -> (f64, f64) {
+        let found = find_chessboard(image, cols, rows, options).unwrap_or_else(|e| panic!("{e}"));
         let want = expected(truth, cols, rows);
         let d: Vec<f64> = found
             .iter()
@@ -390,6 +412,50 @@ mod renders {
         for (name, mean, max) in results {
             eprintln!("{name}: mean {mean:.4} px, max {max:.4} px");
             assert!(mean <= 0.02, "{name}: mean {mean:.4} px, max {max:.4} px");
+        }
+    }
+
+    #[test]
+    fn steeply_tilted_renders_are_found_with_the_default_refinement_and_no_corner_slides_to_a_neighbour()
+     {
+        // 60–70° of tilt about oblique axes: the squares are foreshortened to 10–15 px across,
+        // less than OpenCV's 23-pixel window, which then reaches the next corners.
+        let board = Board {
+            rows: 6,
+            cols: 9,
+            spacing: 30.0,
+        };
+        let pinhole =
+            Camera::from_name_and_params("pinhole", &[450.0, 450.0, 239.5, 179.5], W, H, None)
+                .expect("camera");
+        let deg = std::f64::consts::PI / 180.0;
+        // (tilt x, tilt y, roll, depth)
+        let cases = [
+            (60.0 * deg, 0.0, 30.0 * deg, 400.0),
+            (45.0 * deg, 45.0 * deg, -20.0 * deg, 420.0),
+            (0.0, 70.0 * deg, 10.0 * deg, 380.0),
+            (-50.0 * deg, 50.0 * deg, 60.0 * deg, 420.0),
+            (70.0 * deg, 0.0, -35.0 * deg, 380.0),
+        ];
+        let options = ChessboardOptions::default();
+        let results: Vec<(usize, f64, f64)> = cases
+            .par_iter()
+            .enumerate()
+            .map(|(k, &(tx, ty, roll, z))| {
+                let pose = pose(&board, tx, ty, roll, z);
+                let img = to_gray(&render(
+                    |u, v| pinhole.unproject(&Vector2::new(u, v)),
+                    &pose,
+                    &board,
+                ));
+                let truth = truth_of(|p| pinhole.project(p), &pose, &board);
+                let (mean, max) = errors_with(&img, 9, 6, &truth, &options);
+                (k, mean, max)
+            })
+            .collect();
+        for (k, mean, max) in results {
+            eprintln!("steep tilt case {k}: mean {mean:.4} px, max {max:.4} px");
+            assert!(max <= 0.1, "case {k}: mean {mean:.4} px, max {max:.4} px");
         }
     }
 
