@@ -76,9 +76,9 @@ pub enum Refinement {
     /// corner by 0.02–0.05 px depending on its sub-pixel phase.
     GradientOrthogonality,
     /// The default: gradient orthogonality as OpenCV's, in a window whose half-width is at
-    /// most half of `d`, the local distance between parallel grid lines (and at most
+    /// most `0.55 d` (rounded), the local distance between parallel grid lines (and at most
     /// `refine_half_width`), so that it never reaches the next corners. Where squares are
-    /// larger than twice the window (OpenCV's stereo sample: `d` ≥ 21 px) it is OpenCV's
+    /// larger than that (OpenCV's stereo sample: `d` ≥ 19.4 px) it is OpenCV's
     /// window; where they are foreshortened (a tilt of 60–70°) or small (a fisheye's rim),
     /// OpenCV's 23×23 window spans the neighbouring corners and its corner slides towards
     /// them, by up to 9 px on renders with known truth and on BoofCV's fisheye set
@@ -123,7 +123,7 @@ const WINDOW_FRACTION: f64 = 1.0;
 /// position (the saddle peak).
 const MAX_SHIFT: f64 = 0.4;
 /// With [`Refinement::LocalWindow`] the window's half-width is at most this fraction of `d`.
-const LOCAL_WINDOW_FRACTION: f64 = 0.5;
+const LOCAL_WINDOW_FRACTION: f64 = 0.55;
 /// Largest window half-width of the central-symmetry refinement.
 const SYMMETRIC_HALF_WIDTH: usize = 4;
 /// At most this many seeds are grown before giving up.
@@ -337,7 +337,8 @@ fn finish(
             // window clear of the next parallel edges.
             let reach = match options.refinement {
                 Refinement::GradientOrthogonality => WINDOW_FRACTION * spacing,
-                Refinement::LocalWindow => LOCAL_WINDOW_FRACTION * spacing,
+                // Rounded: OpenCV's stereo sample (d ≥ 19.4 px) keeps OpenCV's 23×23 window.
+                Refinement::LocalWindow => (LOCAL_WINDOW_FRACTION * spacing).round(),
                 Refinement::CentralSymmetry => clear_half_width(spacing) as f64,
             };
             options
