@@ -455,7 +455,11 @@ mod renders {
             .collect();
         for (k, mean, max) in results {
             eprintln!("steep tilt case {k}: mean {mean:.4} px, max {max:.4} px");
-            assert!(max <= 0.1, "case {k}: mean {mean:.4} px, max {max:.4} px");
+            // OpenCV's 23×23 window (the former default) slides 1–9 px on such views.
+            assert!(
+                mean <= 0.03 && max <= 0.15,
+                "case {k}: mean {mean:.4} px, max {max:.4} px"
+            );
         }
     }
 
