@@ -50,18 +50,20 @@ def main() -> int:
     ap.add_argument("size", help="COLSxROWS inner corners, e.g. 9x6")
     ap.add_argument("images", nargs="+")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--bin", default=BIN, help="the bench_chessboard binary (default: the release "
+                    "build; a dev build with ba-core at opt-level 3 is close)")
     args = ap.parse_args()
     try:
         cols, rows = (int(x) for x in args.size.split("x"))
     except ValueError:
         print(f"error: board size {args.size!r} is not COLSxROWS", file=sys.stderr)
         return 2
-    if not os.path.exists(BIN):
-        print(f"error: {BIN} missing: cargo build --release -p ba-core --example bench_chessboard",
+    if not os.path.exists(args.bin):
+        print(f"error: {args.bin} missing: cargo build --release -p ba-core --example bench_chessboard",
               file=sys.stderr)
         return 2
     cv2.setNumThreads(1)
-    out = subprocess.run([BIN, args.size, *args.images, "--repeat", str(args.repeat), "--json"],
+    out = subprocess.run([args.bin, args.size, *args.images, "--repeat", str(args.repeat), "--json"],
                          check=True, capture_output=True, text=True).stdout
     bacal = {json.loads(line)["image"]: json.loads(line) for line in out.splitlines() if line}
     rows_out, cv_total, ba_total = [], 0.0, 0.0

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Synthetic detection study (issue #10): rendered board images with known truth, per bin.
 
-    python3 scripts/study_detection.py [--views N] [--out DIR] [--json] [--markdown FILE]
+    python3 scripts/study_detection.py [--views N] [--groups G,...] [--targets T,...]
+                                       [--out DIR] [--json]
 
 Renders chessboard (9x6 inner corners) and AprilGrid (Kalibr, 6x6 tags of 36h11, spacing 0.3)
 images with ba-core's renderer (crates/ba-core/examples/detection_study.rs, `render`), across
@@ -9,8 +10,10 @@ bins of blur sigma 0-2 px, sensor noise 0-5 grey levels, gamma and uneven lighti
 0-70 deg, Brown k1 down to -0.4 and an equidistant fisheye; then reports per bin the detection
 rate and the mean / max corner error against the truth of:
   - bacal: ba_core::detect::find_chessboard / find_aprilgrid (the same example, `detect`),
-  - OpenCV findChessboardCorners (default flags) + cornerSubPix (11x11, zero zone (-1,-1),
-    EPS+MAX_ITER 30 1e-3), as scripts/detect_corners.py,
+  - OpenCV findChessboardCorners (default flags) + cornerSubPix (winSize (5, 5), an 11x11
+    window, zero zone (-1,-1), EPS+MAX_ITER 30 1e-3): scripts/detect_corners.py's (11, 11)
+    spans the next corners on this study's steeply tilted views and slides towards them, so the
+    study gives OpenCV the window that suits its small squares,
   - OpenCV findChessboardCornersSB (default flags),
   - for AprilGrids: the aprilgrid crate's raw corners next to bacal's refined ones.
 
@@ -261,7 +264,7 @@ def fmt_err(e):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--views", type=int, default=10, help="views per bin (default 10)")
+    ap.add_argument("--views", type=int, default=20, help="views per bin (default 20)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="/tmp/bacal-detection-study")
     ap.add_argument("--targets", default="chessboard,aprilgrid")
