@@ -22,10 +22,13 @@
 //! A point is projected only when it lies more than [`MIN_DEPTH`] in front of the camera;
 //! otherwise `project` returns `None`.
 
+pub mod angular;
 pub mod bal;
 pub mod brown;
 pub mod convert;
+pub mod double_sphere;
 pub mod dynamic;
+pub mod eucm;
 mod newton;
 pub mod photogrammetric;
 pub mod pinhole;
@@ -34,6 +37,8 @@ mod radial_tangential;
 
 #[cfg(test)]
 mod check;
+#[cfg(test)]
+mod wide_check;
 
 use std::fmt::Debug;
 
@@ -44,9 +49,12 @@ use nalgebra::{
 use crate::geometry::Pose;
 use crate::{Error, Result};
 
+pub use angular::AngleProjection;
 pub use bal::{BalFocal, BalRadial};
 pub use brown::RadialTangential;
+pub use double_sphere::{DoubleSphere, DoubleSphereLens};
 pub use dynamic::Camera;
+pub use eucm::{Eucm, EucmLens};
 pub use photogrammetric::{ImageGeometry, InverseCorrection, PlaneToPixel};
 pub use pinhole::{FocalCentre, NoDistortion};
 pub use projection::{BalPerspective, Perspective};
