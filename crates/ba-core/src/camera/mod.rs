@@ -34,6 +34,7 @@ pub mod photogrammetric;
 pub mod pinhole;
 pub mod projection;
 mod radial_tangential;
+pub mod rational;
 
 #[cfg(test)]
 mod check;
@@ -58,6 +59,7 @@ pub use eucm::{Eucm, EucmLens};
 pub use photogrammetric::{ImageGeometry, InverseCorrection, PlaneToPixel};
 pub use pinhole::{FocalCentre, NoDistortion};
 pub use projection::{BalPerspective, Perspective};
+pub use rational::{Rational, RationalDistortion, RationalPrism, RationalThinPrism};
 
 /// The smallest depth in front of the camera (in the data's length units) at which a point is
 /// projected; nearer points, and points behind the camera, make `project` return `None`.
