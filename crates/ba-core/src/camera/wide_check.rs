@@ -233,3 +233,88 @@ pub(crate) fn round_trip_over_the_field<const N: usize, C: CameraModel<N>>(
         }
     }
 }
+
+/// A noise-free `bacal.observations/1` document of one `width × height` camera seeing a 9 × 6
+/// chessboard (30 mm) in `views` poses whose centres are spread in solid angle up to
+/// `max_angle_deg` off the axis (the first on the axis), at 250–600 mm, facing the camera
+/// within about 20°; every corner projects inside the image (2 px margin). Fixed `seed`.
+pub(crate) fn chessboard_observations<const N: usize, C: CameraModel<N>>(
+    camera: &C,
+    (width, height): (u32, u32),
+    max_angle_deg: f64,
+    views: usize,
+    seed: u64,
+) -> crate::io::observations::Observations {
+    use nalgebra::{Rotation3, Unit};
+    let (rows, cols, spacing) = (6_u32, 9_u32, 30.0);
+    let board: Vec<Vector3<f64>> = (0..rows * cols)
+        .map(|i| {
+            Vector3::new(
+                f64::from(i % cols) * spacing,
+                f64::from(i / cols) * spacing,
+                0.0,
+            )
+        })
+        .collect();
+    let centre = board.iter().sum::<Vector3<f64>>() / board.len() as f64;
+    let mut rng = rng(seed);
+    let mut frames = Vec::new();
+    let cos_max = max_angle_deg.to_radians().cos();
+    while frames.len() < views {
+        let cos_t = if frames.is_empty() {
+            1.0
+        } else {
+            rng.random_range(cos_max..1.0)
+        };
+        let dir = direction(
+            cos_t.acos(),
+            rng.random_range(0.0..std::f64::consts::TAU),
+            1.0,
+        );
+        let dist = rng.random_range(250.0..600.0);
+        // The board faces the camera (its normal along the viewing direction), turned and
+        // tilted about it.
+        let facing = Rotation3::rotation_between(&Vector3::z(), &dir).unwrap_or_else(|| {
+            Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        });
+        let tilt = Vector3::new(
+            rng.random_range(-0.35..0.35),
+            rng.random_range(-0.35..0.35),
+            0.0,
+        );
+        let turn = Rotation3::from_axis_angle(
+            &Unit::new_normalize(Vector3::z()),
+            rng.random_range(-3.0..3.0),
+        );
+        let r = facing * Rotation3::new(tilt) * turn;
+        let t = dir * dist - r * centre;
+        let points: Option<Vec<String>> = board
+            .iter()
+            .enumerate()
+            .map(|(k, q)| {
+                let uv = camera.project(&(r * q + t))?;
+                let inside = uv.x > 2.0
+                    && uv.y > 2.0
+                    && uv.x < f64::from(width) - 3.0
+                    && uv.y < f64::from(height) - 3.0;
+                inside.then(|| format!("[{k}, {:?}, {:?}]", uv.x, uv.y))
+            })
+            .collect();
+        if let Some(points) = points {
+            frames.push(format!(
+                r#"{{"id": "{:03}", "views": [{{"camera": "cam", "target": "board", "points": [{}]}}]}}"#,
+                frames.len(),
+                points.join(", ")
+            ));
+        }
+    }
+    let text = format!(
+        r#"{{"format": "bacal.observations/1", "units": "mm",
+            "targets": {{"board": {{"type": "chessboard", "rows": {rows}, "cols": {cols}, "spacing": {spacing:?}}}}},
+            "cameras": {{"cam": {{"width": {width}, "height": {height}}}}},
+            "frames": [{}]}}"#,
+        frames.join(",\n")
+    );
+    crate::io::observations::read_str(&text, std::path::Path::new("simulated"))
+        .unwrap_or_else(|e| panic!("simulated observations: {e}"))
+}
