@@ -14,8 +14,10 @@ OBS defaults to fixtures/boofcv-fisheye/observations.json (OpenCV's corners of t
    how far their corners reach, k3 k4 fixed on the first half, then one view added at a time
    (a view OpenCV rejects, or that raises the RMS above 1.5× its value, is left out);
    finally all kept views with k1…k4 free.
-   From its result, the optimum of OpenCV's model on the kept views is polished in numpy
-   (`kb4_optimum`: every start pose refitted alone, then Levenberg–Marquardt over all).
+   Its own extrinsic start puts some views in a wrong pose, so the optimum of OpenCV's model
+   is then polished in numpy (`kb4_optimum`, Levenberg–Marquardt over all) on every view
+   whose corners all lie in front of the camera (cv::fisheye cannot image beyond 90°), each
+   view started from the better of OpenCV's pose and the pose of bacal's first model.
 3. Leave-one-out over the views both can use: each model is refitted without the view (bacal
    from its own start; OpenCV's model from its all-view optimum),
    then the held-out view is predicted: its pose alone is fitted (Levenberg–Marquardt here, in
@@ -70,8 +72,9 @@ def rodrigues(w: np.ndarray) -> np.ndarray:
 
 def fit_pose(model: str, p: dict, obj: np.ndarray, uv: np.ndarray, r0: np.ndarray, t0: np.ndarray):
     """Levenberg–Marquardt over the pose (rotation vector, translation) with the intrinsics
-    held; numeric Jacobian. Returns (RMS px, rvec, tvec)."""
-    x = np.concatenate([cv2.Rodrigues(r0)[0].ravel(), t0])
+    held, from the rotation matrix `r0` and translation `t0`; numeric Jacobian. Returns
+    (RMS px, rotation matrix, translation)."""
+    x = np.concatenate([cv2.Rodrigues(np.asarray(r0, float))[0].ravel(), np.asarray(t0, float)])
 
     def res(x):
         pts = obj @ rodrigues(x[:3]).T + x[3:]
@@ -97,7 +100,7 @@ def fit_pose(model: str, p: dict, obj: np.ndarray, uv: np.ndarray, r0: np.ndarra
             lam *= 10
         if not improved or np.max(np.abs(step)) < 1e-12:
             break
-    return math.sqrt(float(r @ r) / (len(r) // 2)), x[:3], x[3:]
+    return math.sqrt(float(r @ r) / (len(r) // 2)), rodrigues(x[:3]), x[3:]
 
 
 def bacal_calibrate(bacal: str, model: str, doc: dict, workdir: str, tag: str) -> dict:
@@ -174,7 +177,7 @@ def kb4_optimum(objs, imgs, views, p: dict, poses: dict, iterations=100):
     (view → (rvec, tvec)); each start pose is first refitted alone. This is the optimum of
     OpenCV's model on these views, free of cv2.fisheye.calibrate's own extrinsic start (which
     lands some views of this set in a wrong pose). Returns (params, poses, RMS px)."""
-    poses = {v: fit_pose("kb4", p, objs[v], imgs[v], rodrigues(poses[v][0]), poses[v][1])[1:] for v in views}
+    poses = {v: fit_pose("kb4", p, objs[v], imgs[v], poses[v][0], poses[v][1])[1:] for v in views}
     ni = len(KB4_NAMES)
 
     def view_res(q, v, x):
@@ -182,11 +185,15 @@ def kb4_optimum(objs, imgs, views, p: dict, poses: dict, iterations=100):
         return (project("kb4", q, pts) - imgs[v]).ravel()
 
     def pack(p, poses):
-        return np.concatenate([[p[n] for n in KB4_NAMES]] + [np.concatenate(poses[v]) for v in views])
+        return np.concatenate([[p[n] for n in KB4_NAMES]]
+                              + [np.concatenate([cv2.Rodrigues(poses[v][0])[0].ravel(), poses[v][1]]) for v in views])
 
     def unpack(x):
         return ({n: x[c] for c, n in enumerate(KB4_NAMES)},
                 {v: (x[ni + 6 * j: ni + 6 * j + 3], x[ni + 6 * j + 3: ni + 6 * j + 6]) for j, v in enumerate(views)})
+
+    def as_matrices(ps):
+        return {v: (rodrigues(w), t) for v, (w, t) in ps.items()}
 
     def residual(x):
         q, ps = unpack(x)
@@ -225,7 +232,7 @@ def kb4_optimum(objs, imgs, views, p: dict, poses: dict, iterations=100):
         if not improved or done:
             break
     q, ps = unpack(x)
-    return q, ps, math.sqrt(float(r @ r) / (len(r) // 2))
+    return q, as_matrices(ps), math.sqrt(float(r @ r) / (len(r) // 2))
 
 
 def kb4_params(k, d) -> dict:
@@ -267,8 +274,28 @@ def main() -> int:
         w, h = size
         order = sorted(range(len(fids)), key=lambda i: np.max(np.linalg.norm(imgs[i] - [w / 2, h / 2], axis=1)))
         k, d, kept, rvecs, tvecs, rms = opencv_fisheye(objs, imgs, size, order)
-        start = {v: (np.asarray(rvecs[j], float).ravel(), np.asarray(tvecs[j], float).ravel()) for j, v in enumerate(kept)}
-        cv_p, cv_poses, cv_rms = kb4_optimum(objs, imgs, kept, kb4_params(k, d), start)
+        # cv2.fisheye.calibrate's own extrinsic start puts some views of this set in a wrong
+        # pose; the optimum of OpenCV's model is polished from the better of its pose and the
+        # pose of bacal's first model, on every view whose corners all lie in front of the
+        # camera in that pose (cv::fisheye divides by Z: it cannot image beyond 90°).
+        ref_poses = full[models[0]][1]
+        start, cv_views = {}, []
+        for i, fid in enumerate(fids):
+            cands = []
+            if i in kept:
+                j = kept.index(i)
+                cands.append((rodrigues(np.asarray(rvecs[j], float).ravel()), np.asarray(tvecs[j], float).ravel()))
+            if fid in ref_poses:
+                r_b, t_b = ref_poses[fid]
+                if np.all((objs[i] @ r_b.T + t_b)[:, 2] > 0):
+                    cands.append((r_b, t_b))
+            if not cands:
+                continue
+            best = min((fit_pose("kb4", kb4_params(k, d), objs[i], imgs[i], r0, t0) for r0, t0 in cands), key=lambda x: x[0])
+            start[i] = (best[1], best[2])
+            cv_views.append(i)
+        cv_p, cv_poses, cv_rms = kb4_optimum(objs, imgs, cv_views, kb4_params(k, d), start)
+        kept = cv_views
         report["opencv_fisheye"] = {"rms_px_calibrate": rms, "rms_px": cv_rms, "views": len(kept),
                                     "left_out": [fids[i] for i in range(len(fids)) if i not in kept],
                                     "intrinsics_calibrate": kb4_params(k, d), "intrinsics": cv_p}
@@ -278,7 +305,7 @@ def main() -> int:
                 fid = fids[i]
                 rest = [j for j in kept if j != i]
                 q, _, _ = kb4_optimum(objs, imgs, rest, cv_p, {v: cv_poses[v] for v in rest}, iterations=30)
-                e, _, _ = fit_pose("kb4", q, objs[i], imgs[i], rodrigues(cv_poses[i][0]), cv_poses[i][1])
+                e, _, _ = fit_pose("kb4", q, objs[i], imgs[i], cv_poses[i][0], cv_poses[i][1])
                 loo["opencv-fisheye"].append((fid, e))
                 for m in models:
                     held = dict(doc)
