@@ -5,7 +5,11 @@
 //! - Camera frame: `x` right, `y` down, `z` forward (the camera looks along `+z`).
 //!   A point is in front of a camera when its camera-frame `z` exceeds
 //!   [`crate::camera::MIN_DEPTH`]. The one exception is the `bal` model, whose
-//!   camera looks down `−z` as the BAL files define it.
+//!   camera looks down `−z` as the BAL files define it. Wide-angle models (`kb4`, see
+//!   [`crate::camera::registry`]) also image points beyond 90° off-axis: a point is projected
+//!   when it is more than `MIN_DEPTH` from the camera centre and inside the model's field of
+//!   view (below its angle limit), and `unproject` returns a unit vector rather than a
+//!   point at `z = 1`.
 //! - A pose named `a_from_b` maps coordinates in frame `b` to frame `a`:
 //!   `X_a = R X_b + t`. Poses compose by name: `cam_from_world = cam_from_rig * rig_from_world`.
 //! - The rig frame is the frame of the reference camera.
@@ -41,3 +45,8 @@
 //! - `photogrammetric`: `[x0, y0, f, K1, K2, K3, P1, P2]` (image-plane units; see
 //!   [`crate::camera::photogrammetric`])
 //! - `bal`: `[f, k1, k2]`
+//! - `kb4`: `[fx, fy, cx, cy, k1, k2, k3, k4]` (Kannala–Brandt, OpenCV's `cv::fisheye` `K`
+//!   and `D = (k1, k2, k3, k4)`; see [`crate::camera::kb4`])
+//!
+//! The list of models and everything a model declares (names, selectable terms, OpenCV
+//! mapping) is [`crate::camera::registry`].

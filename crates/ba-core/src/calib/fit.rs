@@ -19,7 +19,8 @@
 use super::data::CalibrationData;
 use super::model::{Family, ModelSpec};
 use super::residual::TargetReprojection;
-use crate::camera::{Brown, ImageGeometry, Photogrammetric, Pinhole};
+use crate::camera::registry::ModelVisitor;
+use crate::camera::{Camera, CameraModel, ImageGeometry};
 use crate::geometry::Pose;
 use crate::solver::{
     BlockId, BlockKind, Elimination, Gauge, Loss, Manifold, Problem, Residual, ResidualOptions,
@@ -51,6 +52,15 @@ impl CameraSetup {
             .collect()
     }
 
+    /// The focal lengths `fx, fy` tied by `--fix-aspect` (`None`: not tied, or one focal).
+    pub fn aspect_pair(&self) -> Option<[usize; 2]> {
+        if self.tie_aspect {
+            self.family.calibration().focal_pair
+        } else {
+            None
+        }
+    }
+
     /// Puts the values the setup implies into `params`: held-at-zero terms to 0, tied focal
     /// lengths to their mean.
     pub fn normalise(&self, params: &mut [f64]) {
@@ -59,10 +69,10 @@ impl CameraSetup {
                 params[i] = 0.0;
             }
         }
-        if self.tie_aspect && self.family != Family::Photogrammetric {
-            let m = 0.5 * (params[0] + params[1]);
-            params[0] = m;
-            params[1] = m;
+        if let Some([a, b]) = self.aspect_pair() {
+            let m = 0.5 * (params[a] + params[b]);
+            params[a] = m;
+            params[b] = m;
         }
     }
 }
@@ -127,32 +137,44 @@ pub fn solve_options(threads: usize, max_iterations: usize) -> SolveOptions {
     }
 }
 
-fn residual_for(
-    setup: &CameraSetup,
+/// The typed reprojection residual of one target point (see [`ModelVisitor`]).
+struct TargetResidual {
     point: nalgebra::Vector3<f64>,
     uv: nalgebra::Vector2<f64>,
     has_extrinsics: bool,
-) -> Box<dyn Residual> {
-    match setup.family {
-        Family::Pinhole => Box::new(TargetReprojection::<Pinhole, 4> {
-            constants: (),
-            point,
-            uv,
-            has_extrinsics,
-        }),
-        Family::Brown => Box::new(TargetReprojection::<Brown, 9> {
-            constants: (),
-            point,
-            uv,
-            has_extrinsics,
-        }),
-        Family::Photogrammetric => Box::new(TargetReprojection::<Photogrammetric, 8> {
-            constants: setup.geometry,
-            point,
-            uv,
-            has_extrinsics,
-        }),
+}
+
+impl ModelVisitor for TargetResidual {
+    type Output = Box<dyn Residual>;
+
+    fn visit<C, const N: usize>(self, camera: &C) -> Box<dyn Residual>
+    where
+        C: CameraModel<N> + Send + Sync + 'static,
+        C::Constants: Send + Sync + 'static,
+    {
+        Box::new(TargetReprojection::<C, N> {
+            constants: camera.constants(),
+            point: self.point,
+            uv: self.uv,
+            has_extrinsics: self.has_extrinsics,
+        })
     }
+}
+
+/// A camera of `setup`'s model and constants, the template its residuals are typed by: its
+/// parameters (a unit pinhole start) are never used, the residuals read theirs from the
+/// intrinsics block (so an invalid start is reported by the solver, as for any state).
+fn template_camera(setup: &CameraSetup) -> Result<Camera> {
+    let g = setup.geometry;
+    let unit = nalgebra::Matrix3::identity();
+    let params = (setup.family.calibration().from_pinhole)(&unit, g.width, g.height, g.pixel_size);
+    Camera::from_entry_and_params(
+        setup.family.entry(),
+        &params,
+        g.width,
+        g.height,
+        Some(g.pixel_size),
+    )
 }
 
 /// Builds the problem of `layout` from `state` (already normalised by the setups).
@@ -175,6 +197,7 @@ pub fn build(
     let mut problem = Problem::new();
     let mut intrinsics = vec![None; n_cams];
     let mut extrinsics = vec![None; n_cams];
+    let mut templates: Vec<Option<Camera>> = vec![None; n_cams];
     for c in 0..n_cams {
         if !used[c] {
             continue;
@@ -190,10 +213,11 @@ pub fn build(
         if !fixed.is_empty() {
             problem.fix_coordinates(id, &fixed)?;
         }
-        if setups[c].tie_aspect && setups[c].family != Family::Photogrammetric {
-            problem.tie_coordinates(id, &[0, 1])?;
+        if let Some(pair) = setups[c].aspect_pair() {
+            problem.tie_coordinates(id, &pair)?;
         }
         intrinsics[c] = Some(id);
+        templates[c] = Some(template_camera(&setups[c])?);
         if layout.joint && c != data.reference {
             extrinsics[c] = Some(problem.add_block(
                 format!("camera \"{name}\" rig_from_camera"),
@@ -219,7 +243,7 @@ pub fn build(
                 continue;
             };
             let c = view.camera;
-            let Some(intr) = intrinsics[c] else {
+            let (Some(intr), Some(template)) = (intrinsics[c], &templates[c]) else {
                 continue;
             };
             let options = ResidualOptions {
@@ -228,7 +252,11 @@ pub fn build(
             };
             for (p, (x, uv)) in view.points.iter().zip(&view.pixels).enumerate() {
                 let has_extrinsics = extrinsics[c].is_some();
-                let boxed = residual_for(&setups[c], *x, *uv, has_extrinsics);
+                let boxed = template.visit(TargetResidual {
+                    point: *x,
+                    uv: *uv,
+                    has_extrinsics,
+                });
                 match extrinsics[c] {
                     Some(e) => {
                         problem.add_boxed_residual(boxed, &[intr, e, poses[slot]], options)?

@@ -108,7 +108,8 @@ fn view_problem(view: &TargetView<'_>) -> Option<String> {
     result.err().map(|e| e.to_string())
 }
 
-/// The parameter block of `family` for the linear estimate `k` (module doc), distortion zero.
+/// The parameter block of `family` for the linear estimate `k` (module doc), distortion zero
+/// (the family's registry entry maps it).
 pub fn params_from_k(
     family: Family,
     k: &Matrix3<f64>,
@@ -116,39 +117,13 @@ pub fn params_from_k(
     height: u32,
     pixel_size: f64,
 ) -> Vec<f64> {
-    let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
-    match family {
-        Family::Pinhole => vec![fx, fy, cx, cy],
-        Family::Brown => vec![fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0, 0.0],
-        Family::Photogrammetric => {
-            let (ox, oy) = (
-                (f64::from(width) - 1.0) / 2.0,
-                (f64::from(height) - 1.0) / 2.0,
-            );
-            vec![
-                pixel_size * (cx - ox),
-                pixel_size * (oy - cy),
-                pixel_size * 0.5 * (fx + fy),
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-            ]
-        }
-    }
+    (family.calibration().from_pinhole)(k, width, height, pixel_size)
 }
 
 /// The principal point at the image centre, in the family's coordinates: `(cx, cy)` for
 /// pinhole and brown, `(x0, y0) = (0, 0)` for photogrammetric.
 pub fn image_centre(family: Family, width: u32, height: u32) -> [f64; 2] {
-    match family {
-        Family::Photogrammetric => [0.0, 0.0],
-        _ => [
-            (f64::from(width) - 1.0) / 2.0,
-            (f64::from(height) - 1.0) / 2.0,
-        ],
-    }
+    family.image_centre(width, height)
 }
 
 /// A human sentence about how the intrinsics were initialised.
@@ -175,7 +150,7 @@ mod tests {
     fn photogrammetric_parameters_invert_the_pixel_mapping() {
         // A photogrammetric camera without distortion is the pinhole K of its parameters.
         let k = Matrix3::new(1200.0, 0.0, 1749.5, 0.0, 1200.0, 999.5, 0.0, 0.0, 1.0);
-        let p = params_from_k(Family::Photogrammetric, &k, 3000, 2400, 0.001);
+        let p = params_from_k(Family::PHOTOGRAMMETRIC, &k, 3000, 2400, 0.001);
         let cam =
             Camera::from_name_and_params("photogrammetric", &p, 3000, 2400, Some(0.001)).unwrap();
         let Camera::Photogrammetric(m) = cam else {
@@ -185,6 +160,6 @@ mod tests {
         let uv = <Photogrammetric as CameraModel<8>>::project(&m, &x).unwrap();
         let expect = (k * x).xy() / (k * x).z;
         assert!((uv - expect).norm() < 1e-9, "{uv} {expect}");
-        assert_eq!(image_centre(Family::Brown, 640, 480), [319.5, 239.5]);
+        assert_eq!(image_centre(Family::BROWN, 640, 480), [319.5, 239.5]);
     }
 }

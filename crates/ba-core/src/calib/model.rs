@@ -11,131 +11,201 @@
 //! ```
 //! Parameter names and orders are those of [`crate::conventions`].
 
-use crate::camera::{Brown, CameraModel, Photogrammetric, Pinhole};
+use crate::camera::registry::{self, CalibrationEntry, ModelEntry};
 use crate::{Error, Result};
 
-/// A camera model family.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Family {
-    /// `pinhole`: `[fx, fy, cx, cy]`.
-    Pinhole,
-    /// `brown`: `[fx, fy, cx, cy, k1, k2, k3, p1, p2]`.
-    Brown,
-    /// `photogrammetric`: `[x0, y0, f, K1, K2, K3, P1, P2]`.
-    Photogrammetric,
+/// A camera model family that calibration supports: a model of [`crate::camera::registry`]
+/// with a [`CalibrationEntry`].
+#[derive(Clone, Copy)]
+pub struct Family(&'static ModelEntry);
+
+impl PartialEq for Family {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.name == other.0.name
+    }
+}
+
+impl Eq for Family {}
+
+impl std::hash::Hash for Family {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        self.0.name.hash(state);
+    }
+}
+
+impl std::fmt::Debug for Family {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Family({})", self.0.name)
+    }
 }
 
 impl Family {
-    /// The model name, as written in files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Family::Pinhole => "pinhole",
-            Family::Brown => "brown",
-            Family::Photogrammetric => "photogrammetric",
+    /// `pinhole`: `[fx, fy, cx, cy]`.
+    pub const PINHOLE: Family = Family(&registry::PINHOLE);
+    /// `brown`: `[fx, fy, cx, cy, k1, k2, k3, p1, p2]`.
+    pub const BROWN: Family = Family(&registry::BROWN);
+    /// `photogrammetric`: `[x0, y0, f, K1, K2, K3, P1, P2]`.
+    pub const PHOTOGRAMMETRIC: Family = Family(&registry::PHOTOGRAMMETRIC);
+
+    /// The family of a registry entry (`None` when the model cannot be calibrated).
+    pub fn of_entry(entry: &'static ModelEntry) -> Option<Self> {
+        entry.calibration.is_some().then_some(Family(entry))
+    }
+
+    /// Every family calibration supports, in registry order.
+    pub fn all() -> Vec<Family> {
+        registry::MODELS
+            .iter()
+            .filter_map(|e| Family::of_entry(e))
+            .collect()
+    }
+
+    /// The registry entry.
+    pub fn entry(self) -> &'static ModelEntry {
+        self.0
+    }
+
+    /// The calibration part of the registry entry.
+    pub fn calibration(self) -> &'static CalibrationEntry {
+        match &self.0.calibration {
+            Some(c) => c,
+            // `Family` is only built from entries with a calibration part.
+            None => &NO_CALIBRATION,
         }
     }
 
-    /// The family called `name` (a model name of [`crate::camera::dynamic::MODEL_NAMES`]
-    /// that calibration supports).
+    /// The model name, as written in files.
+    pub fn name(self) -> &'static str {
+        self.0.name
+    }
+
+    /// The family called `name` (a model name of [`crate::camera::registry`] that calibration
+    /// supports).
     pub fn from_name(name: &str) -> Result<Self> {
-        match name.trim().to_ascii_lowercase().as_str() {
-            "pinhole" => Ok(Family::Pinhole),
-            "brown" => Ok(Family::Brown),
-            "photogrammetric" => Ok(Family::Photogrammetric),
-            other => Err(Error::Invalid(format!(
-                "camera model `{other}` cannot be calibrated (expected pinhole, brown or photogrammetric)"
-            ))),
-        }
+        let lower = name.trim().to_ascii_lowercase();
+        registry::find(&lower)
+            .and_then(Family::of_entry)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Family::all().iter().map(|f| f.name()).collect();
+                Error::Invalid(format!(
+                    "camera model `{lower}` cannot be calibrated (expected {})",
+                    or_list(&names)
+                ))
+            })
     }
 
     /// All parameter names, in parameter-block order.
     pub fn param_names(self) -> &'static [&'static str] {
-        match self {
-            Family::Pinhole => &<Pinhole as CameraModel<4>>::PARAM_NAMES,
-            Family::Brown => &<Brown as CameraModel<9>>::PARAM_NAMES,
-            Family::Photogrammetric => &<Photogrammetric as CameraModel<8>>::PARAM_NAMES,
-        }
+        self.0.param_names
     }
 
-    /// Index of the first distortion parameter in the block (the distortion terms are the
-    /// last [`DISTORTION_TERMS`] parameters, or none for `pinhole`).
-    pub fn distortion_offset(self) -> usize {
-        match self {
-            Family::Pinhole => 4,
-            Family::Brown => 4,
-            Family::Photogrammetric => 3,
-        }
-    }
-
-    /// Number of distortion terms (5, or 0 for `pinhole`).
+    /// Number of distortion terms model selection may free or hold at 0.
     pub fn num_distortion(self) -> usize {
-        match self {
-            Family::Pinhole => 0,
-            Family::Brown | Family::Photogrammetric => DISTORTION_TERMS,
-        }
+        self.calibration().terms.len()
     }
 
-    /// The name of distortion term `k` (`0..5`: k1 k2 k3 p1 p2 or K1 K2 K3 P1 P2).
+    /// The block index of distortion term `k`.
+    pub fn distortion_index(self, k: usize) -> usize {
+        self.calibration().terms[k]
+    }
+
+    /// The term of block coordinate `i`, if it is one.
+    pub fn term_of_index(self, i: usize) -> Option<usize> {
+        self.calibration().terms.iter().position(|&t| t == i)
+    }
+
+    /// The name of distortion term `k` (e.g. k1 k2 k3 p1 p2 or K1 K2 K3 P1 P2).
     pub fn distortion_name(self, k: usize) -> &'static str {
-        self.param_names()[self.distortion_offset() + k]
+        self.param_names()[self.distortion_index(k)]
     }
 
     /// Index of the parameter called `name` (exact, else case-insensitive if unique).
     pub fn param_index(self, name: &str) -> Option<usize> {
-        let names = self.param_names();
-        if let Some(i) = names.iter().position(|n| *n == name) {
-            return Some(i);
-        }
-        let matches: Vec<usize> = (0..names.len())
-            .filter(|&i| names[i].eq_ignore_ascii_case(name))
-            .collect();
-        (matches.len() == 1).then(|| matches[0])
+        self.0.param_index(name)
+    }
+
+    /// The principal point at the image centre, in the family's coordinates.
+    pub fn image_centre(self, width: u32, height: u32) -> [f64; 2] {
+        (self.calibration().image_centre)(width, height)
     }
 }
 
-/// Number of distortion terms of `brown` and `photogrammetric`.
-pub const DISTORTION_TERMS: usize = 5;
+/// `a, b or c`.
+fn or_list(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => (*one).to_string(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    }
+}
+
+/// The calibration part of a model without one (never reached: see [`Family::calibration`]).
+const NO_CALIBRATION: CalibrationEntry = CalibrationEntry {
+    terms: &[],
+    rank_fallback: &[],
+    principal_point: [0, 0],
+    image_centre: |_, _| [0.0, 0.0],
+    focal_pair: None,
+    from_pinhole: |_, _, _, _| Vec::new(),
+};
+
+/// The set of distortion terms a spec estimates: bit `k` for term `k` of the family.
+pub type TermSet = u64;
 
 /// A model with the set of distortion terms it estimates (the others are held at 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ModelSpec {
     /// The family.
     pub family: Family,
-    /// Per distortion term (k1 k2 k3 p1 p2 order): estimated (`true`) or held at 0.
-    pub distortion: [bool; DISTORTION_TERMS],
+    /// Bit `k` set: distortion term `k` (in [`Family::distortion_name`] order) is estimated;
+    /// clear: held at 0.
+    pub free: TermSet,
 }
 
 impl ModelSpec {
     /// The family with every distortion term free.
     pub fn full(family: Family) -> Self {
+        let n = family.num_distortion();
         ModelSpec {
             family,
-            distortion: [family != Family::Pinhole; DISTORTION_TERMS],
+            free: if n >= 64 { u64::MAX } else { (1 << n) - 1 },
         }
     }
 
     /// The family with every distortion term held at 0.
     pub fn without_distortion(family: Family) -> Self {
-        ModelSpec {
-            family,
-            distortion: [false; DISTORTION_TERMS],
+        ModelSpec { family, free: 0 }
+    }
+
+    /// Whether distortion term `k` is estimated.
+    pub fn is_free(&self, k: usize) -> bool {
+        k < 64 && self.free & (1 << k) != 0
+    }
+
+    /// Frees (`true`) or holds at 0 (`false`) distortion term `k`.
+    pub fn set_free(&mut self, k: usize, free: bool) {
+        if free {
+            self.free |= 1 << k;
+        } else {
+            self.free &= !(1 << k);
         }
     }
 
     /// Whether block coordinate `i` is a distortion term that this spec holds at 0.
     pub fn holds_at_zero(&self, i: usize) -> bool {
-        let o = self.family.distortion_offset();
-        i >= o && i < o + self.family.num_distortion() && !self.distortion[i - o]
+        self.family
+            .term_of_index(i)
+            .is_some_and(|k| !self.is_free(k))
     }
 
     /// The spec as `--model` writes it: `brown:k1,k2,p1,p2`, `pinhole`, `photogrammetric`.
     pub fn spec_string(&self) -> String {
         let n = self.family.num_distortion();
-        if n == 0 || self.distortion.iter().all(|&d| d) {
+        if n == 0 || (0..n).all(|k| self.is_free(k)) {
             return self.family.name().to_string();
         }
         let free: Vec<&str> = (0..n)
-            .filter(|&k| self.distortion[k])
+            .filter(|&k| self.is_free(k))
             .map(|k| self.family.distortion_name(k))
             .collect();
         if free.is_empty() {
@@ -183,9 +253,11 @@ impl ModelRequest {
         let Some(tail) = tail else {
             return Ok(ModelRequest::Fixed(ModelSpec::full(family)));
         };
-        if family == Family::Pinhole {
+        let n_terms = family.num_distortion();
+        if n_terms == 0 {
             return Err(Error::Invalid(format!(
-                "model `{text}`: pinhole has no distortion terms to list"
+                "model `{text}`: {} has no distortion terms to list",
+                family.name()
             )));
         }
         let mut spec = ModelSpec::without_distortion(family);
@@ -193,24 +265,23 @@ impl ModelRequest {
             return Ok(ModelRequest::Fixed(spec));
         }
         for term in tail.split(',').map(str::trim) {
-            let k = (0..DISTORTION_TERMS)
+            let k = (0..n_terms)
                 .find(|&k| family.distortion_name(k).eq_ignore_ascii_case(term))
                 .ok_or_else(|| {
-                    let names: Vec<&str> = (0..DISTORTION_TERMS)
-                        .map(|k| family.distortion_name(k))
-                        .collect();
+                    let names: Vec<&str> =
+                        (0..n_terms).map(|k| family.distortion_name(k)).collect();
                     Error::Invalid(format!(
                         "model `{text}`: `{term}` is not a distortion term of {} ({})",
                         family.name(),
                         names.join(", ")
                     ))
                 })?;
-            if spec.distortion[k] {
+            if spec.is_free(k) {
                 return Err(Error::Invalid(format!(
                     "model `{text}`: `{term}` is listed twice"
                 )));
             }
-            spec.distortion[k] = true;
+            spec.set_free(k, true);
         }
         Ok(ModelRequest::Fixed(spec))
     }
@@ -276,16 +347,16 @@ mod tests {
         );
         assert_eq!(
             ModelRequest::parse("auto:photogrammetric").unwrap(),
-            ModelRequest::Auto(Some(Family::Photogrammetric))
+            ModelRequest::Auto(Some(Family::PHOTOGRAMMETRIC))
         );
         assert_eq!(
             ModelRequest::parse("brown").unwrap(),
-            ModelRequest::Fixed(ModelSpec::full(Family::Brown))
+            ModelRequest::Fixed(ModelSpec::full(Family::BROWN))
         );
         let ModelRequest::Fixed(s) = ModelRequest::parse("brown:k1,K2, p2").unwrap() else {
             panic!("fixed");
         };
-        assert_eq!(s.distortion, [true, true, false, false, true]);
+        assert_eq!(s.free, 0b10011);
         assert_eq!(s.spec_string(), "brown:k1,k2,p2");
         assert!(s.holds_at_zero(6) && !s.holds_at_zero(4) && !s.holds_at_zero(0));
         let ModelRequest::Fixed(s) = ModelRequest::parse("photogrammetric:K1,P2").unwrap() else {
@@ -295,13 +366,13 @@ mod tests {
         assert!(s.holds_at_zero(4) && !s.holds_at_zero(3));
         assert_eq!(
             ModelRequest::parse("pinhole").unwrap(),
-            ModelRequest::Fixed(ModelSpec::full(Family::Pinhole))
+            ModelRequest::Fixed(ModelSpec::full(Family::PINHOLE))
         );
         assert_eq!(
             ModelRequest::parse("brown:none").unwrap(),
-            ModelRequest::Fixed(ModelSpec::without_distortion(Family::Brown))
+            ModelRequest::Fixed(ModelSpec::without_distortion(Family::BROWN))
         );
-        assert_eq!(ModelSpec::full(Family::Pinhole).spec_string(), "pinhole");
+        assert_eq!(ModelSpec::full(Family::PINHOLE).spec_string(), "pinhole");
     }
 
     #[test]
@@ -327,8 +398,8 @@ mod tests {
         assert_eq!(f[2].value, Some(0.5));
         assert!(FixedParam::parse_list("cx=abc").is_err());
         assert!(FixedParam::parse_list("cx=inf").is_err());
-        assert_eq!(Family::Brown.param_index("K1"), Some(4));
-        assert_eq!(Family::Photogrammetric.param_index("k1"), Some(3));
-        assert_eq!(Family::Photogrammetric.param_index("fx"), None);
+        assert_eq!(Family::BROWN.param_index("K1"), Some(4));
+        assert_eq!(Family::PHOTOGRAMMETRIC.param_index("k1"), Some(3));
+        assert_eq!(Family::PHOTOGRAMMETRIC.param_index("fx"), None);
     }
 }

@@ -26,35 +26,19 @@ use nalgebra::Matrix3;
 use super::pipeline::Calibrated;
 use crate::Result;
 use crate::camera::Camera;
-use crate::camera::convert::brown_from_photogrammetric;
 use crate::geometry::Pose;
 
-/// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted.
-fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, [f64; 5], Option<String>)> {
-    let k = |p: &[f64]| Matrix3::new(p[0], 0.0, p[2], 0.0, p[1], p[3], 0.0, 0.0, 1.0);
-    match camera {
-        Camera::Pinhole(_) => Ok((k(&camera.params()), [0.0; 5], None)),
-        Camera::Brown(_) => {
-            let p = camera.params();
-            Ok((k(&p), [p[4], p[5], p[7], p[8], p[6]], None))
-        }
-        Camera::Photogrammetric(m) => {
-            let conv = brown_from_photogrammetric(m)?;
-            let p = Camera::Brown(conv.camera).params();
-            Ok((
-                k(&p),
-                [p[4], p[5], p[7], p[8], p[6]],
-                Some(format!(
-                    "photogrammetric converted to OpenCV's model: reprojection difference RMS \
-                     {:.3e} px, max {:.3e} px",
-                    conv.rms_error_px, conv.max_error_px
-                )),
-            ))
-        }
-        Camera::Bal(_) => Err(crate::Error::Invalid(
-            "a bal camera has no OpenCV equivalent here".into(),
-        )),
-    }
+/// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted
+/// (the model's registry entry maps it).
+fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, Vec<f64>, Option<String>)> {
+    let to_opencv = camera.entry().opencv.ok_or_else(|| {
+        crate::Error::Invalid(format!(
+            "a {} camera has no OpenCV equivalent here",
+            camera.model_name()
+        ))
+    })?;
+    let c = to_opencv(camera)?;
+    Ok((c.k, c.d, c.note))
 }
 
 /// A valid FileStorage key for `name`.
@@ -128,14 +112,14 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
         let _ = writeln!(out, "image_width: {}", c.width);
         let _ = writeln!(out, "image_height: {}", c.height);
         matrix(&mut out, "", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "", "distortion_coefficients", 1, 5, d);
+        matrix(&mut out, "", "distortion_coefficients", 1, d.len(), d);
     }
     for (c, (k, d)) in cal.cameras.iter().zip(&converted) {
         let _ = writeln!(out, "{}:", key(&c.name));
         let _ = writeln!(out, "   image_width: {}", c.width);
         let _ = writeln!(out, "   image_height: {}", c.height);
         matrix(&mut out, "   ", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "   ", "distortion_coefficients", 1, 5, d);
+        matrix(&mut out, "   ", "distortion_coefficients", 1, d.len(), d);
         matrix(
             &mut out,
             "   ",
@@ -154,9 +138,9 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
         // second_from_first = (rig_from_second)⁻¹ · rig_from_first
         let b_from_a = b.rig_from_camera.inverse() * a.rig_from_camera;
         matrix(&mut out, "", "M1", 3, 3, &row_major(ka));
-        matrix(&mut out, "", "D1", 1, 5, da);
+        matrix(&mut out, "", "D1", 1, da.len(), da);
         matrix(&mut out, "", "M2", 3, 3, &row_major(kb));
-        matrix(&mut out, "", "D2", 1, 5, db);
+        matrix(&mut out, "", "D2", 1, db.len(), db);
         matrix(&mut out, "", "R", 3, 3, &row_major(&rotation(&b_from_a)));
         let t = b_from_a.translation;
         matrix(&mut out, "", "T", 3, 1, &[t.x, t.y, t.z]);

@@ -336,9 +336,9 @@ fn resolve_setups(data: &CalibrationData, options: &CalibrateOptions) -> Result<
                     (None, Some(name)) => Family::from_name(name).map_err(|e| {
                         Error::Invalid(format!("camera \"{}\" requests a model: {e}", cam.name))
                     })?,
-                    (None, None) => Family::Brown,
+                    (None, None) => Family::BROWN,
                 };
-                (ModelSpec::full(family), family != Family::Pinhole)
+                (ModelSpec::full(family), family.num_distortion() > 0)
             }
         };
         let geometry = ImageGeometry::try_new(cam.width, cam.height, Some(pixel_size))?;
@@ -347,7 +347,7 @@ fn resolve_setups(data: &CalibrationData, options: &CalibrateOptions) -> Result<
             geometry,
             spec,
             user_fixed: Vec::new(),
-            tie_aspect: options.fix_aspect && spec.family != Family::Photogrammetric,
+            tie_aspect: options.fix_aspect && spec.family.calibration().focal_pair.is_some(),
         });
         auto.push(selecting);
     }
@@ -384,7 +384,10 @@ fn resolve_setups(data: &CalibrationData, options: &CalibrateOptions) -> Result<
                 continue;
             };
             matched = true;
-            if setups[c].tie_aspect && i < 2 {
+            if setups[c]
+                .aspect_pair()
+                .is_some_and(|pair| pair.contains(&i))
+            {
                 return Err(Error::Invalid(format!(
                     "--fix {} and --fix-aspect: fx = fy cannot be tied when one is fixed",
                     item.name
@@ -394,13 +397,14 @@ fn resolve_setups(data: &CalibrationData, options: &CalibrateOptions) -> Result<
                 setups[c].user_fixed.push(i);
             }
             let centre = image_centre(family, data.cameras[c].width, data.cameras[c].height);
-            let o = family.distortion_offset();
-            let v = match (item.value, family, i) {
-                (Some(x), _, _) => FixValue::Value(x),
-                (None, Family::Photogrammetric, 0 | 1) => FixValue::Value(centre[i]),
-                (None, Family::Pinhole | Family::Brown, 2 | 3) => FixValue::Value(centre[i - 2]),
-                (None, _, i) if i >= o => FixValue::Value(0.0),
-                _ => FixValue::Initial,
+            let pp = family.calibration().principal_point;
+            let v = match item.value {
+                Some(x) => FixValue::Value(x),
+                None => match pp.iter().position(|&j| j == i) {
+                    Some(axis) => FixValue::Value(centre[axis]),
+                    None if family.term_of_index(i).is_some() => FixValue::Value(0.0),
+                    None => FixValue::Initial,
+                },
             };
             values[c].retain(|(j, _)| *j != i);
             values[c].push((i, v));
@@ -441,9 +445,6 @@ fn without_distortion(setups: &[CameraSetup]) -> Vec<CameraSetup> {
         })
         .collect()
 }
-
-/// Order in which terms are dropped when the full model is rank deficient (k3, p1, p2, k2, k1).
-const RANK_FALLBACK: [usize; 5] = [2, 3, 4, 1, 0];
 
 /// Runs the calibration of `obs` (see the module doc of [`super`]).
 pub fn calibrate(obs: &Observations, options: &CalibrateOptions) -> Result<Calibrated> {
@@ -772,8 +773,9 @@ impl Run<'_> {
     }
 
     /// 4. The joint fit (a first stage without distortion for a single camera). While the
-    ///    full model is rank deficient and a camera selects its model, the next term of
-    ///    [`RANK_FALLBACK`] is dropped from those cameras (recorded in `selection`).
+    ///    full model is rank deficient and a camera selects its model, the next term of its
+    ///    family's `rank_fallback` (registry) is dropped from those cameras (recorded in
+    ///    `selection`).
     fn joint_fit(
         &mut self,
         layout: &Layout,
@@ -794,7 +796,7 @@ impl Run<'_> {
             self.totals.initial_cost = first.report.initial_cost;
             self.totals.initial_rms_px = first.report.initial_rms;
         }
-        let mut fallback = RANK_FALLBACK.iter();
+        let mut fallback_step = 0;
         let current = loop {
             let mut trial = state.clone();
             match fit(data, &self.setups, layout, &mut trial, loss, &self.sopt) {
@@ -807,19 +809,27 @@ impl Run<'_> {
                     more,
                     detail,
                 }) if self.auto.iter().any(|&a| a) => {
-                    let Some(&term) = fallback.next() else {
+                    let step = fallback_step;
+                    fallback_step += 1;
+                    let exhausted = (0..n_cams)
+                        .filter(|&c| self.auto[c])
+                        .all(|c| step >= self.setups[c].family.calibration().rank_fallback.len());
+                    if exhausted {
                         return Err(Error::RankDeficient {
                             blocks,
                             more,
                             detail,
                         });
-                    };
+                    }
                     for c in (0..n_cams).filter(|&c| self.auto[c]) {
                         let setup = &mut self.setups[c];
-                        if !setup.spec.distortion[term] {
+                        let Some(&term) = setup.family.calibration().rank_fallback.get(step) else {
+                            continue;
+                        };
+                        if !setup.spec.is_free(term) {
                             continue;
                         }
-                        setup.spec.distortion[term] = false;
+                        setup.spec.set_free(term, false);
                         let name = format!(
                             "{}.{}",
                             data.cameras[c].name,

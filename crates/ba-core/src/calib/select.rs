@@ -128,12 +128,10 @@ fn candidates(
     for (row, o) in owner.iter().enumerate() {
         let Some((c, i)) = *o else { continue };
         let s = &setups[c];
-        let offset = s.family.distortion_offset();
-        if i < offset || i >= offset + s.family.num_distortion() {
+        let Some(term) = s.family.term_of_index(i) else {
             continue;
-        }
-        let term = i - offset;
-        if !s.spec.distortion[term] || s.user_fixed.contains(&i) || kept.contains(&(c, term)) {
+        };
+        if !s.spec.is_free(term) || s.user_fixed.contains(&i) || kept.contains(&(c, term)) {
             continue;
         }
         let var = j[(row, row)];
@@ -266,14 +264,14 @@ impl Selector<'_> {
         let options = self.options;
         let c = best.camera;
         let family = setups[c].family;
-        let index = family.distortion_offset() + best.term;
+        let index = family.distortion_index(best.term);
         let parameter = format!(
             "{}.{}",
             self.data.cameras[c].name,
             family.distortion_name(best.term)
         );
         let mut trial_setups = setups.clone();
-        trial_setups[c].spec.distortion[best.term] = false;
+        trial_setups[c].spec.set_free(best.term, false);
         let mut trial_state = state.clone();
         trial_state.intrinsics[c][index] = 0.0;
         let reduced = fit(
@@ -362,7 +360,7 @@ impl Selector<'_> {
             }
             let (rc, rt) = (r.camera, r.term);
             let mut with_setups = setups.clone();
-            with_setups[rc].spec.distortion[rt] = true;
+            with_setups[rc].spec.set_free(rt, true);
             let mut with_state = state.clone();
             let with = fit(
                 self.data,

@@ -312,12 +312,7 @@ fn model_selection_on_the_thesis_scene() {
     for c in &cal.cameras {
         let s = c.setup.spec;
         assert_eq!(
-            (
-                s.distortion[0],
-                s.distortion[1],
-                s.distortion[3],
-                s.distortion[4]
-            ),
+            (s.is_free(0), s.is_free(1), s.is_free(3), s.is_free(4)),
             (true, false, false, true),
             "camera {}: {}",
             c.name,

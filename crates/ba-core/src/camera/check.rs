@@ -1,6 +1,8 @@
 //! The one test driver of the camera models (tests only): every model runs the same checks.
 //!
-//! - [`jacobians_at`]: the mirror point `−p` (behind the camera) does not project; `duv_dp`, `duv_dparams`, and through a random `cam_from_world` the
+//! - [`jacobians_at`]: the mirror point `−p` (behind the camera) does not project, or (a
+//!   wide-angle model) projects to a pixel whose ray is `−p`'s; the camera centre does not
+//!   project; `duv_dp`, `duv_dparams`, and through a random `cam_from_world` the
 //!   pose Jacobian `duv_dpose` (differentiating `δ ↦ project(pose ⊞ δ · p_world)` at `δ = 0`,
 //!   the solver's own update) and `duv_dpw`, against [`crate::testing`]'s central
 //!   differences (rel 1e-6, abs 1e-9), the value of `project_with_jacobians` against `project`
@@ -133,14 +135,28 @@ pub(crate) fn jacobians_at<const N: usize, C: CameraModel<N>>(
         camera.project(p),
         "{context}: value differs from project"
     );
+    // The mirror point −p: behind a perspective camera it does not project; a wide-angle
+    // model may see it, and then it must be imaged where it is (its ray is −p's).
     let behind = -p;
+    match camera.project(&behind) {
+        None => assert!(
+            camera.project_with_jacobians(&behind).is_none(),
+            "{context}: behind"
+        ),
+        Some(uv) => {
+            let ray = camera
+                .unproject(&uv)
+                .unwrap_or_else(|| panic!("{context}: the mirror point's pixel {uv:?}"));
+            let cos = ray.dot(&behind) / (ray.norm() * behind.norm());
+            assert!(
+                cos > 1.0 - 1e-9,
+                "{context}: the point behind projects to {uv:?}, whose ray is not −p"
+            );
+        }
+    }
     assert!(
-        camera.project(&behind).is_none(),
-        "{context}: the point behind projects"
-    );
-    assert!(
-        camera.project_with_jacobians(&behind).is_none(),
-        "{context}: behind"
+        camera.project(&Vector3::zeros()).is_none(),
+        "{context}: the camera centre projects"
     );
 
     let out = proj.uv.amax().max(proj.duv_dp.amax() * p.amax()).max(1.0);
@@ -301,7 +317,8 @@ pub(crate) fn round_trip<const N: usize, C: CameraModel<N>>(
             // ray error is measured in pixels through duv_dp (first order, exact at 1e-9 px).
             let p = ray * 3.0 + Vector3::new(1e-3, -2e-3, 0.0);
             let proj = camera.project_with_jacobians(&p).unwrap();
-            let p_back = camera.unproject(&proj.uv).unwrap() * (p.z / ray.z);
+            let back_ray = camera.unproject(&proj.uv).unwrap();
+            let p_back = back_ray * (p.norm() / back_ray.norm());
             worst.1 = worst.1.max((proj.duv_dp * (p_back - p)).norm());
         }
     }

@@ -32,7 +32,9 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, Vector2};
 
+use super::Camera;
 use super::radial_tangential::Coefficients;
+use super::registry::{OpenCvCamera, OpenCvFlavour};
 use super::{
     Brown, CameraModel, DistortionMap, FocalCentre, ImageGeometry, InverseCorrection,
     Photogrammetric, PlaneToPixel, RadialTangential,
@@ -204,6 +206,29 @@ fn measure<const NS: usize, const NT: usize, S: CameraModel<NS>, T: CameraModel<
         camera: target,
         max_error_px: max,
         rms_error_px: (sum_sq / count).sqrt(),
+    })
+}
+
+/// A `photogrammetric` camera as OpenCV holds it: the closest `brown` camera
+/// ([`brown_from_photogrammetric`]), with the conversion error in the note.
+pub fn opencv_from_photogrammetric(camera: &Camera) -> Result<OpenCvCamera> {
+    let Camera::Photogrammetric(m) = camera else {
+        return Err(Error::Invalid(format!(
+            "a {} camera is not photogrammetric",
+            camera.model_name()
+        )));
+    };
+    let conv = brown_from_photogrammetric(m)?;
+    let p = Camera::Brown(conv.camera).params();
+    Ok(OpenCvCamera {
+        k: super::registry::k_from_params(&p),
+        d: vec![p[4], p[5], p[7], p[8], p[6]],
+        flavour: OpenCvFlavour::Standard,
+        note: Some(format!(
+            "photogrammetric converted to OpenCV's model: reprojection difference RMS \
+             {:.3e} px, max {:.3e} px",
+            conv.rms_error_px, conv.max_error_px
+        )),
     })
 }
 

@@ -1,41 +1,18 @@
 //! [`Camera`]: any model, chosen at run time by its name, for file I/O and the CLI.
 //!
-//! The names and parameter orders are those of `shared/FORMATS.md` and
-//! [`crate::conventions`]. Every call dispatches once, by `match`, to the statically typed
-//! model, so `Camera` computes exactly what the typed model does.
+//! The enum itself, its dispatch and the model list are generated from the one list of
+//! [`super::registry`]; this file holds the methods every model shares. The names and
+//! parameter orders are those of `shared/FORMATS.md` and [`crate::conventions`]. Every call
+//! dispatches once, by `match`, to the statically typed model, so `Camera` computes exactly
+//! what the typed model does.
 
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-use super::{Bal, Brown, CameraModel, ImageGeometry, Photogrammetric, Pinhole, Projection};
+use super::registry::{self, ModelConstants, ModelEntry, dispatch};
+use super::{CameraModel, ImageGeometry, Projection};
 use crate::{Error, Result};
 
-/// The model names, as written in files.
-pub const MODEL_NAMES: [&str; 4] = ["pinhole", "brown", "photogrammetric", "bal"];
-
-/// A camera of any model.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Camera {
-    /// `pinhole`: `[fx, fy, cx, cy]`.
-    Pinhole(Pinhole),
-    /// `brown`: `[fx, fy, cx, cy, k1, k2, k3, p1, p2]`.
-    Brown(Brown),
-    /// `photogrammetric`: `[x0, y0, f, K1, K2, K3, P1, P2]` with its [`ImageGeometry`].
-    Photogrammetric(Photogrammetric),
-    /// `bal`: `[f, k1, k2]`.
-    Bal(Bal),
-}
-
-/// Runs `$body` with `$m` bound to the typed model inside `$camera`.
-macro_rules! dispatch {
-    ($camera:expr, $m:ident => $body:expr) => {
-        match $camera {
-            Camera::Pinhole($m) => $body,
-            Camera::Brown($m) => $body,
-            Camera::Photogrammetric($m) => $body,
-            Camera::Bal($m) => $body,
-        }
-    };
-}
+pub use super::registry::Camera;
 
 /// Copies the parameter Jacobian of `proj` into `out` (row-major) and returns the rest.
 fn split<const N: usize>(
@@ -63,43 +40,33 @@ impl Camera {
         height: u32,
         pixel_size: Option<f64>,
     ) -> Result<Self> {
-        Ok(match name {
-            "pinhole" => Camera::Pinhole(Pinhole::from_params(params)?),
-            "brown" => Camera::Brown(Brown::from_params(params)?),
-            "photogrammetric" => {
-                let geometry = ImageGeometry::try_new(width, height, pixel_size)?;
-                Camera::Photogrammetric(Photogrammetric::from_constants_and_params(
-                    geometry, params,
-                )?)
-            }
-            "bal" => Camera::Bal(Bal::from_params(params)?),
-            other => {
-                return Err(Error::Invalid(format!(
-                    "unknown camera model `{other}` (expected one of {})",
-                    MODEL_NAMES.join(", ")
-                )));
-            }
-        })
+        Self::from_entry_and_params(registry::lookup(name)?, params, width, height, pixel_size)
+    }
+
+    /// [`Camera::from_name_and_params`] for a registry entry.
+    pub fn from_entry_and_params(
+        entry: &ModelEntry,
+        params: &[f64],
+        width: u32,
+        height: u32,
+        pixel_size: Option<f64>,
+    ) -> Result<Self> {
+        let constants = ModelConstants {
+            width,
+            height,
+            pixel_size,
+        };
+        (entry.build)(params, &constants)
     }
 
     /// The model's name, as written in files.
     pub fn model_name(&self) -> &'static str {
-        match self {
-            Camera::Pinhole(_) => MODEL_NAMES[0],
-            Camera::Brown(_) => MODEL_NAMES[1],
-            Camera::Photogrammetric(_) => MODEL_NAMES[2],
-            Camera::Bal(_) => MODEL_NAMES[3],
-        }
+        self.entry().name
     }
 
     /// The parameter names, in parameter-block order.
     pub fn param_names(&self) -> &'static [&'static str] {
-        match self {
-            Camera::Pinhole(_) => &<Pinhole as CameraModel<4>>::PARAM_NAMES,
-            Camera::Brown(_) => &<Brown as CameraModel<9>>::PARAM_NAMES,
-            Camera::Photogrammetric(_) => &<Photogrammetric as CameraModel<8>>::PARAM_NAMES,
-            Camera::Bal(_) => &<Bal as CameraModel<3>>::PARAM_NAMES,
-        }
+        self.entry().param_names
     }
 
     /// The number of parameters.
@@ -114,12 +81,24 @@ impl Camera {
 
     /// The same model (and constants) with new parameters, validated.
     pub fn with_params(&self, params: &[f64]) -> Result<Self> {
-        Ok(match self {
-            Camera::Pinhole(m) => Camera::Pinhole(m.with_params(params)?),
-            Camera::Brown(m) => Camera::Brown(m.with_params(params)?),
-            Camera::Photogrammetric(m) => Camera::Photogrammetric(m.with_params(params)?),
-            Camera::Bal(m) => Camera::Bal(m.with_params(params)?),
-        })
+        dispatch!(self, m => Ok(Camera::from(m.with_params(params)?)))
+    }
+
+    /// The constants of the model (the image geometry of `photogrammetric`; `width` and
+    /// `height` 0 for the models without constants).
+    pub fn constants(&self) -> ModelConstants {
+        match self.geometry() {
+            Some(g) => ModelConstants {
+                width: g.width,
+                height: g.height,
+                pixel_size: Some(g.pixel_size),
+            },
+            None => ModelConstants {
+                width: 0,
+                height: 0,
+                pixel_size: None,
+            },
+        }
     }
 
     /// The image geometry of a `photogrammetric` camera, `None` for the other models.
@@ -155,33 +134,10 @@ impl Camera {
     }
 }
 
-impl From<Pinhole> for Camera {
-    fn from(m: Pinhole) -> Self {
-        Camera::Pinhole(m)
-    }
-}
-
-impl From<Brown> for Camera {
-    fn from(m: Brown) -> Self {
-        Camera::Brown(m)
-    }
-}
-
-impl From<Photogrammetric> for Camera {
-    fn from(m: Photogrammetric) -> Self {
-        Camera::Photogrammetric(m)
-    }
-}
-
-impl From<Bal> for Camera {
-    fn from(m: Bal) -> Self {
-        Camera::Bal(m)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::Brown;
 
     fn examples() -> Vec<(&'static str, Vec<f64>, Vector3<f64>)> {
         vec![

@@ -3,34 +3,41 @@
 //! ```text
 //! p ∈ R³ (camera frame) ──projection──▶ x_n ∈ R² ──distortion──▶ x_d ∈ R² ──affine──▶ uv (pixels)
 //!
-//! duv_dp      = duv_dxd · dxd_dxn · dxn_dp                       (2×3)
-//! duv_dparams = [ duv_daffine | duv_dxd · dxd_ddistortion ]      (2×N, affine parameters first)
+//! duv_dp      = duv_dxd · dxd_dxn · dxn_dp                                         (2×3)
+//! duv_dparams = [ duv_daffine | duv_dxd · dxd_dxn · dxn_dprojection | duv_dxd · dxd_ddistortion ]
+//!               (2×N: affine parameters first, then the projection's, then the distortion's)
 //! ```
 //! The chain rule above is written once, in [`Composed`]; each piece (its own short file) only
 //! knows its own map and its own Jacobians:
-//! - [`projection`]: [`Perspective`] (`x_n = (X/Z, Y/Z)`) and [`BalPerspective`] (`−(X, Y)/Z`).
+//! - [`projection`]: [`Perspective`] (`x_n = (X/Z, Y/Z)`) and [`BalPerspective`] (`−(X, Y)/Z`);
+//!   [`Equidistant`] (`x_e = θ (X, Y)/ρ`, sees beyond 90°, [`kb4`]).
 //! - distortion: [`NoDistortion`], [`RadialTangential`] (OpenCV's `k1 k2 k3 p1 p2`, [`brown`]),
 //!   [`BalRadial`] (`k1 k2`, [`bal`]) and [`InverseCorrection`] (the photogrammetric
-//!   correction, solved by Newton, [`photogrammetric`]).
+//!   correction, solved by Newton, [`photogrammetric`]), [`KannalaBrandt`] (`k1…k4`, [`kb4`]).
 //! - affine: [`FocalCentre`] (`fx fy cx cy`, [`pinhole`]), [`BalFocal`] (a single `f`) and
 //!   [`PlaneToPixel`] (principal point `x0 y0` and the plane-to-pixel mapping).
 //!
-//! The named models are aliases of [`Composed`]: [`Pinhole`], [`Brown`], [`Photogrammetric`]
-//! and [`Bal`]. They are statically typed and allocation-free; [`Camera`] is the dynamic enum
-//! that file I/O and the CLI hold. Parameter orders are those of [`crate::conventions`].
+//! The named models are aliases of [`Composed`]: [`Pinhole`], [`Brown`], [`Photogrammetric`],
+//! [`Bal`] and [`Kb4`]. They are statically typed and allocation-free; [`Camera`] is the
+//! dynamic enum that file I/O and the CLI hold, generated with the model list of
+//! [`registry`] (one [`registry::ModelEntry`] per model). Parameter orders are those of
+//! [`crate::conventions`].
 //!
-//! A point is projected only when it lies more than [`MIN_DEPTH`] in front of the camera;
-//! otherwise `project` returns `None`.
+//! A perspective model projects a point only when it lies more than [`MIN_DEPTH`] in front of
+//! the camera; a wide-angle model (e.g. [`Kb4`]) when it is more than [`MIN_DEPTH`] from the
+//! camera centre and within the model's field of view. Otherwise `project` returns `None`.
 
 pub mod bal;
 pub mod brown;
 pub mod convert;
 pub mod dynamic;
+pub mod kb4;
 mod newton;
 pub mod photogrammetric;
 pub mod pinhole;
 pub mod projection;
 mod radial_tangential;
+pub mod registry;
 
 #[cfg(test)]
 mod check;
@@ -47,6 +54,7 @@ use crate::{Error, Result};
 pub use bal::{BalFocal, BalRadial};
 pub use brown::RadialTangential;
 pub use dynamic::Camera;
+pub use kb4::{Equidistant, KannalaBrandt, Kb4};
 pub use photogrammetric::{ImageGeometry, InverseCorrection, PlaneToPixel};
 pub use pinhole::{FocalCentre, NoDistortion};
 pub use projection::{BalPerspective, Perspective};
@@ -68,14 +76,32 @@ pub type Bal = Composed<BalPerspective, BalRadial, BalFocal, 3>;
 /// Columns of a parameter Jacobian (2 rows) that a piece fills in place.
 pub type ParamColumns<'a> = MatrixViewMut2xX<'a, f64>;
 
-/// The projection piece: camera-frame point `p` to normalized image point `x_n`.
-pub trait ProjectionMap: Copy + Debug + Default + PartialEq {
-    /// `x_n`, or `None` when `p` is not more than [`MIN_DEPTH`] in front of the camera.
+/// The projection piece: camera-frame point `p` to normalized image point `x_n`, with `N`
+/// parameters (0 for the perspective projections; the unified / double-sphere projections of
+/// wide-angle models carry their own, e.g. `ξ α`).
+pub trait ProjectionMap: Copy + Debug + PartialEq {
+    /// Number of parameters.
+    const N: usize;
+    /// Parameter names, in parameter-block order.
+    const PARAM_NAMES: &'static [&'static str];
+    /// Writes the `N` parameters into `out[..N]`.
+    fn write_params(&self, out: &mut [f64]);
+    /// Validates and builds from exactly `N` parameters.
+    fn from_params(params: &[f64]) -> Result<Self>;
+    /// `x_n`, or `None` when `p` is outside the projection's domain (for the perspective
+    /// projections: not more than [`MIN_DEPTH`] in front of the camera).
     fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>>;
-    /// `x_n` and `dxn_dp` (2×3), from the same intermediates as [`ProjectionMap::project`].
-    fn project_with_jacobian(&self, p: &Vector3<f64>) -> Option<(Vector2<f64>, Matrix2x3<f64>)>;
-    /// The point at unit depth in front of the camera whose projection is `xn`.
-    fn unproject(&self, xn: &Vector2<f64>) -> Vector3<f64>;
+    /// `x_n` and `dxn_dp` (2×3), writing `dxn_dparams` (2×N) into `dxn_dparams`, from the
+    /// same intermediates as [`ProjectionMap::project`] (the value bit for bit).
+    fn project_with_jacobians(
+        &self,
+        p: &Vector3<f64>,
+        dxn_dparams: ParamColumns<'_>,
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>)>;
+    /// A point on the ray whose projection is `xn`: at unit depth (`z = ±1`) for the
+    /// perspective projections, a unit vector for projections that see beyond 90°; `None`
+    /// when `xn` is outside the projection's image.
+    fn unproject(&self, xn: &Vector2<f64>) -> Option<Vector3<f64>>;
 }
 
 /// The distortion piece: normalized point `x_n` to distorted point `x_d`, with `N` parameters.
@@ -235,7 +261,8 @@ pub trait CameraModel<const N: usize>: Copy + Debug + PartialEq {
 }
 
 /// A camera built from a projection `P`, a distortion `D` and an affine map `A`, with
-/// `N = A::N + D::N` parameters `[affine…, distortion…]` (checked at compile time).
+/// `N = A::N + P::N + D::N` parameters `[affine…, projection…, distortion…]` (checked at
+/// compile time).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Composed<P, D, A, const N: usize> {
     projection: P,
@@ -245,15 +272,33 @@ pub struct Composed<P, D, A, const N: usize> {
 
 impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> Composed<P, D, A, N> {
     /// Evaluated wherever a model is built: a wrong `N` in a type alias fails to compile.
-    const SIZE_CHECK: () = assert!(N == A::N + D::N, "N must equal A::N + D::N");
+    const SIZE_CHECK: () = assert!(N == A::N + P::N + D::N, "N must equal A::N + P::N + D::N");
+    /// Index of the first distortion parameter.
+    const D0: usize = A::N + P::N;
 
-    /// Builds a camera from its pieces, validating them as [`CameraModel::from_params`] does.
-    pub fn try_new(distortion: D, affine: A) -> Result<Self> {
+    /// Builds a camera from its pieces (the projection without parameters), validating them
+    /// as [`CameraModel::from_params`] does.
+    pub fn try_new(distortion: D, affine: A) -> Result<Self>
+    where
+        P: Default,
+    {
+        Self::try_from_pieces(P::default(), distortion, affine)
+    }
+
+    /// Builds a camera from its three pieces, validating them as [`CameraModel::from_params`]
+    /// does.
+    pub fn try_from_pieces(projection: P, distortion: D, affine: A) -> Result<Self> {
         let () = Self::SIZE_CHECK;
         let mut params = [0.0; N];
         affine.write_params(&mut params[..A::N]);
-        distortion.write_params(&mut params[A::N..]);
+        projection.write_params(&mut params[A::N..Self::D0]);
+        distortion.write_params(&mut params[Self::D0..]);
         Self::from_constants_and_params(affine.constants(), &params)
+    }
+
+    /// The projection piece.
+    pub fn projection(&self) -> &P {
+        &self.projection
     }
 
     /// The distortion piece.
@@ -270,7 +315,8 @@ impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> Composed<
 impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> CameraModel<N>
     for Composed<P, D, A, N>
 {
-    const PARAM_NAMES: [&'static str; N] = concat_names(A::PARAM_NAMES, D::PARAM_NAMES);
+    const PARAM_NAMES: [&'static str; N] =
+        concat_names(A::PARAM_NAMES, P::PARAM_NAMES, D::PARAM_NAMES);
     type Constants = A::Constants;
 
     fn constants(&self) -> A::Constants {
@@ -281,8 +327,10 @@ impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> CameraMod
         let () = Self::SIZE_CHECK;
         let mut params = SVector::<f64, N>::zeros();
         self.affine.write_params(&mut params.as_mut_slice()[..A::N]);
+        self.projection
+            .write_params(&mut params.as_mut_slice()[A::N..Self::D0]);
         self.distortion
-            .write_params(&mut params.as_mut_slice()[A::N..]);
+            .write_params(&mut params.as_mut_slice()[Self::D0..]);
         params
     }
 
@@ -296,8 +344,8 @@ impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> CameraMod
             )));
         }
         Ok(Self {
-            projection: P::default(),
-            distortion: D::from_params(&params[A::N..])?,
+            projection: P::from_params(&params[A::N..Self::D0])?,
+            distortion: D::from_params(&params[Self::D0..])?,
             affine: A::from_constants_and_params(constants, &params[..A::N])?,
         })
     }
@@ -310,15 +358,23 @@ impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> CameraMod
 
     fn project_with_jacobians(&self, p_cam: &Vector3<f64>) -> Option<Projection<N>> {
         let () = Self::SIZE_CHECK;
-        let (xn, dxn_dp) = self.projection.project_with_jacobian(p_cam)?;
         let mut duv_dparams = SMatrix::<f64, 2, N>::zeros();
+        let (xn, dxn_dp) = self
+            .projection
+            .project_with_jacobians(p_cam, duv_dparams.columns_mut(A::N, P::N))?;
         let (xd, dxd_dxn) = self
             .distortion
-            .distort_with_jacobians(&xn, duv_dparams.columns_mut(A::N, D::N))?;
+            .distort_with_jacobians(&xn, duv_dparams.columns_mut(Self::D0, D::N))?;
         let (uv, duv_dxd) = self
             .affine
             .apply_with_jacobians(&xd, duv_dparams.columns_mut(0, A::N));
-        // The distortion columns hold dxd_ddistortion; chain them through the affine map.
+        // The projection columns hold dxn_dprojection: chain them through the distortion.
+        for c in A::N..Self::D0 {
+            let dxn_dc: Vector2<f64> = duv_dparams.fixed_view::<2, 1>(0, c).into_owned();
+            duv_dparams.set_column(c, &(dxd_dxn * dxn_dc));
+        }
+        // The projection and distortion columns now hold dxd_d…; chain them through the
+        // affine map.
         for c in A::N..N {
             let dxd_dc: Vector2<f64> = duv_dparams.fixed_view::<2, 1>(0, c).into_owned();
             duv_dparams.set_column(c, &(duv_dxd * dxd_dc));
@@ -333,23 +389,32 @@ impl<P: ProjectionMap, D: DistortionMap, A: AffineMap, const N: usize> CameraMod
     fn unproject(&self, uv: &Vector2<f64>) -> Option<Vector3<f64>> {
         let xd = self.affine.invert(uv);
         let xn = self.distortion.undistort(&xd)?;
-        Some(self.projection.unproject(&xn))
+        self.projection.unproject(&xn)
     }
 }
 
-/// `[a…, b…]` as an array of `N = a.len() + b.len()` names, at compile time.
-const fn concat_names<const N: usize>(a: &[&'static str], b: &[&'static str]) -> [&'static str; N] {
-    assert!(a.len() + b.len() == N, "N must equal A::N + D::N");
+/// `[a…, b…, c…]` as an array of `N = a.len() + b.len() + c.len()` names, at compile time.
+const fn concat_names<const N: usize>(
+    a: &[&'static str],
+    b: &[&'static str],
+    c: &[&'static str],
+) -> [&'static str; N] {
+    assert!(
+        a.len() + b.len() + c.len() == N,
+        "N must equal A::N + P::N + D::N"
+    );
     let mut out = [""; N];
-    let mut i = 0;
-    while i < a.len() {
-        out[i] = a[i];
-        i += 1;
-    }
-    let mut j = 0;
-    while j < b.len() {
-        out[a.len() + j] = b[j];
-        j += 1;
+    let mut k = 0;
+    let parts = [a, b, c];
+    let mut p = 0;
+    while p < parts.len() {
+        let mut i = 0;
+        while i < parts[p].len() {
+            out[k] = parts[p][i];
+            i += 1;
+            k += 1;
+        }
+        p += 1;
     }
     out
 }

@@ -262,6 +262,46 @@ impl AffineMap for PlaneToPixel {
     }
 }
 
+/// The parameter block `[x0, y0, f, 0 …]` of a linear pinhole estimate `K` for a
+/// `width × height` image with `pixel_size` plane units per pixel (the registry's start):
+/// `f = s (fx + fy)/2,  x0 = s (cx − (W − 1)/2),  y0 = s ((H − 1)/2 − cy)`.
+pub fn params_from_pinhole(
+    k: &nalgebra::Matrix3<f64>,
+    width: u32,
+    height: u32,
+    pixel_size: f64,
+) -> Vec<f64> {
+    let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
+    let (ox, oy) = (
+        (f64::from(width) - 1.0) / 2.0,
+        (f64::from(height) - 1.0) / 2.0,
+    );
+    vec![
+        pixel_size * (cx - ox),
+        pixel_size * (oy - cy),
+        pixel_size * 0.5 * (fx + fy),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]
+}
+
+/// The pinhole part `[f/s, f/s, (W − 1)/2 + x0/s, (H − 1)/2 − y0/s]` (pixels) of the
+/// parameters `[x0, y0, f, …]` (see [`super::convert`]).
+pub fn pinhole_part(params: &[f64], constants: &super::registry::ModelConstants) -> [f64; 4] {
+    let s = constants.pixel_size.unwrap_or(1.0);
+    let c = ImageGeometry {
+        width: constants.width,
+        height: constants.height,
+        pixel_size: s,
+    }
+    .centre_px();
+    let (x0, y0, f) = (params[0], params[1], params[2]);
+    [f / s, f / s, c.x + x0 / s, c.y - y0 / s]
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::super::check::{self, Region, Sampler, TestRng};

@@ -10,13 +10,24 @@
 
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-use super::{MIN_DEPTH, ProjectionMap};
+use super::{MIN_DEPTH, ParamColumns, ProjectionMap, expect_len};
+use crate::Result;
 
 /// The perspective projection `x_n = (X/Z, Y/Z)` of a camera looking down `+z`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Perspective;
 
 impl ProjectionMap for Perspective {
+    const N: usize = 0;
+    const PARAM_NAMES: &'static [&'static str] = &[];
+
+    fn write_params(&self, _out: &mut [f64]) {}
+
+    fn from_params(params: &[f64]) -> Result<Self> {
+        expect_len(params, Self::PARAM_NAMES)?;
+        Ok(Perspective)
+    }
+
     #[inline]
     fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
         let in_front = p.z > MIN_DEPTH; // false for NaN
@@ -28,7 +39,11 @@ impl ProjectionMap for Perspective {
     }
 
     #[inline]
-    fn project_with_jacobian(&self, p: &Vector3<f64>) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
+    fn project_with_jacobians(
+        &self,
+        p: &Vector3<f64>,
+        _dxn_dparams: ParamColumns<'_>,
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
         let xn = self.project(p)?;
         let inv_z = 1.0 / p.z;
         #[rustfmt::skip]
@@ -40,8 +55,8 @@ impl ProjectionMap for Perspective {
     }
 
     #[inline]
-    fn unproject(&self, xn: &Vector2<f64>) -> Vector3<f64> {
-        Vector3::new(xn.x, xn.y, 1.0)
+    fn unproject(&self, xn: &Vector2<f64>) -> Option<Vector3<f64>> {
+        Some(Vector3::new(xn.x, xn.y, 1.0))
     }
 }
 
@@ -50,6 +65,16 @@ impl ProjectionMap for Perspective {
 pub struct BalPerspective;
 
 impl ProjectionMap for BalPerspective {
+    const N: usize = 0;
+    const PARAM_NAMES: &'static [&'static str] = &[];
+
+    fn write_params(&self, _out: &mut [f64]) {}
+
+    fn from_params(params: &[f64]) -> Result<Self> {
+        expect_len(params, Self::PARAM_NAMES)?;
+        Ok(BalPerspective)
+    }
+
     #[inline]
     fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
         let in_front = -p.z > MIN_DEPTH; // false for NaN
@@ -61,7 +86,11 @@ impl ProjectionMap for BalPerspective {
     }
 
     #[inline]
-    fn project_with_jacobian(&self, p: &Vector3<f64>) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
+    fn project_with_jacobians(
+        &self,
+        p: &Vector3<f64>,
+        _dxn_dparams: ParamColumns<'_>,
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
         let xn = self.project(p)?;
         let inv_depth = -1.0 / p.z;
         #[rustfmt::skip]
@@ -73,8 +102,8 @@ impl ProjectionMap for BalPerspective {
     }
 
     #[inline]
-    fn unproject(&self, xn: &Vector2<f64>) -> Vector3<f64> {
-        Vector3::new(xn.x, xn.y, -1.0)
+    fn unproject(&self, xn: &Vector2<f64>) -> Option<Vector3<f64>> {
+        Some(Vector3::new(xn.x, xn.y, -1.0))
     }
 }
 
@@ -93,11 +122,14 @@ mod tests {
                 rng.random_range(-1.0..1.0) * z,
                 z,
             );
-            let (xn, dxn_dp) = proj.project_with_jacobian(&p).unwrap();
+            let mut none = nalgebra::Matrix2x6::<f64>::zeros();
+            let (xn, dxn_dp) = proj
+                .project_with_jacobians(&p, none.columns_mut(0, 0))
+                .unwrap();
             assert_eq!(Some(xn), proj.project(&p));
             let num = numeric_jacobian(|q| proj.project(q).unwrap(), &p);
             assert_jacobian_close(&dxn_dp, &num, 1e-6, 1e-9, "dxn_dp");
-            let back = proj.unproject(&xn);
+            let back = proj.unproject(&xn).unwrap();
             assert!((back * (p.z / back.z) - p).norm() < 1e-12 * p.norm());
         }
     }

@@ -24,7 +24,7 @@
 
 use nalgebra::{DMatrix, Matrix3, Matrix6};
 
-use crate::camera::{Bal, Brown, Camera, CameraModel, Photogrammetric, Pinhole};
+use crate::camera::Camera;
 use crate::geometry::Pose;
 use crate::geometry::skew::skew;
 use crate::io::calibration::{CalibratedCamera, Calibration};
@@ -63,13 +63,7 @@ pub struct Rig {
 
 /// The parameter names of the model called `model`, in parameter-block order.
 pub fn model_param_names(model: &str) -> Option<&'static [&'static str]> {
-    Some(match model {
-        "pinhole" => &<Pinhole as CameraModel<4>>::PARAM_NAMES,
-        "brown" => &<Brown as CameraModel<9>>::PARAM_NAMES,
-        "photogrammetric" => &<Photogrammetric as CameraModel<8>>::PARAM_NAMES,
-        "bal" => &<Bal as CameraModel<3>>::PARAM_NAMES,
-        _ => return None,
-    })
+    crate::camera::registry::find(model).map(|e| e.param_names)
 }
 
 /// The camera model of a calibrated camera, with its intrinsics checked against the model's
@@ -80,7 +74,7 @@ pub fn camera_from_calibration(c: &CalibratedCamera) -> Result<Camera> {
             "camera `{}`: unknown model `{}` (expected one of {})",
             c.name,
             c.model,
-            crate::camera::dynamic::MODEL_NAMES.join(", ")
+            crate::camera::registry::names().join(", ")
         ))
     })?;
     let missing: Vec<&str> = names

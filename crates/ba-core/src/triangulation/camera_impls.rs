@@ -1,11 +1,13 @@
 //! [`TriangulationCamera`] for the camera models of [`crate::camera`]: every statically typed
 //! [`Composed`] model (so [`crate::camera::Pinhole`], [`crate::camera::Brown`],
-//! [`crate::camera::Photogrammetric`], [`crate::camera::Bal`]) and the dynamic [`Camera`].
+//! [`crate::camera::Photogrammetric`], [`crate::camera::Bal`], every model of
+//! [`crate::camera::registry`]) and the dynamic [`Camera`].
 //! Each call forwards to the model's own `project_with_jacobians` / `unproject`.
 
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
 use super::observation::TriangulationCamera;
+use crate::camera::registry::dispatch;
 use crate::camera::{AffineMap, Camera, CameraModel, Composed, DistortionMap, ProjectionMap};
 
 impl<P, D, A, const N: usize> TriangulationCamera for Composed<P, D, A, N>
@@ -58,12 +60,7 @@ impl TriangulationCamera for Camera {
         &self,
         p_cam: &Vector3<f64>,
     ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
-        match self {
-            Camera::Pinhole(m) => m.project_with_point_jacobian(p_cam),
-            Camera::Brown(m) => m.project_with_point_jacobian(p_cam),
-            Camera::Photogrammetric(m) => m.project_with_point_jacobian(p_cam),
-            Camera::Bal(m) => m.project_with_point_jacobian(p_cam),
-        }
+        dispatch!(self, m => m.project_with_point_jacobian(p_cam))
     }
 
     fn project_with_jacobians(

@@ -83,22 +83,12 @@ pub struct NewCamera {
     pub valid_roi: Option<PixelRect>,
 }
 
-/// The pinhole part `[fx, fy, cx, cy]` of a camera: its own for `pinhole` and `brown`, and
-/// `f/s, f/s, (W − 1)/2 + x0/s, (H − 1)/2 − y0/s` for `photogrammetric` (see
-/// [`crate::camera::convert`]); `None` for `bal`.
+/// The pinhole part `[fx, fy, cx, cy]` of a camera, from its registry entry: its own for
+/// `pinhole` and `brown`, and `f/s, f/s, (W − 1)/2 + x0/s, (H − 1)/2 − y0/s` for
+/// `photogrammetric` (see [`crate::camera::convert`]); `None` for `bal`.
 pub fn pinhole_part(camera: &Camera) -> Option<Pinhole> {
-    let params = match camera {
-        Camera::Pinhole(m) => m.params().as_slice().to_vec(),
-        Camera::Brown(m) => m.params().as_slice()[..4].to_vec(),
-        Camera::Photogrammetric(m) => {
-            let g = m.constants();
-            let (s, c) = (g.pixel_size, g.centre_px());
-            let plane = m.affine();
-            let f = m.distortion().f;
-            vec![f / s, f / s, c.x + plane.x0 / s, c.y - plane.y0 / s]
-        }
-        Camera::Bal(_) => return None,
-    };
+    let part = camera.entry().pinhole_part?;
+    let params = part(&camera.params(), &camera.constants());
     Pinhole::from_params(&params).ok()
 }
 
