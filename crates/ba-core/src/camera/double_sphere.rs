@@ -7,7 +7,7 @@
 //! ```
 //! The paper's map is homogeneous of degree 0 in `p` and symmetric about the axis, so it is a
 //! radial map of the angle `θ` off the axis alone. With `s = sin θ`, `c = cos θ` (a unit
-//! point: `d1 = 1`) it is the [`DoubleSphereLens`] on the [`AngleProjection`]:
+//! point: `d1 = 1`) it is the [`DoubleSphereLens`] on the [`Equidistant`] projection:
 //! ```text
 //! r(θ) = s / D,   D = α d2 + (1 − α)(ξ + c),   d2 = √(s² + (ξ + c)²)
 //! r'(θ) = N / D²,  N = α (c (1 + ξ²) + ξ (1 + c²)) / d2 + (1 − α)(1 + ξ c)
@@ -32,14 +32,47 @@
 
 use nalgebra::{Matrix2, Vector2};
 
-use super::angular::{AngleProjection, RadialAt, radial, sinc};
+use super::angular::{RadialAt, radial, sinc};
+use super::registry::{
+    CalibrationEntry, Camera, ModelEntry, first_four, focal_centre_then_zeros, pixel_centre,
+};
 use super::{
-    Composed, DistortionMap, FocalCentre, ParamColumns, ProjectionMap, expect_len, finite,
+    CameraModel, Composed, DistortionMap, Equidistant, FocalCentre, ParamColumns, ProjectionMap,
+    expect_len, finite,
 };
 use crate::{Error, Result};
 
 /// The double sphere camera `[fx, fy, cx, cy, xi, alpha]` (see [`super::double_sphere`]).
-pub type DoubleSphere = Composed<AngleProjection, DoubleSphereLens, FocalCentre, 6>;
+pub type DoubleSphere = Composed<Equidistant, DoubleSphereLens, FocalCentre, 6>;
+
+/// The registry entry of `double-sphere`.
+pub const ENTRY: ModelEntry = ModelEntry {
+    name: "double-sphere",
+    summary: "fx fy cx cy xi alpha: double sphere camera (Usenko et al. 2018), lenses up to and \
+              beyond 180°",
+    param_names: &<DoubleSphere as CameraModel<6>>::PARAM_NAMES,
+    build: |p, _| Ok(Camera::DoubleSphere(DoubleSphere::from_params(p)?)),
+    wide_angle: true,
+    calibration: Some(CalibrationEntry {
+        // ξ and α are always estimated: no optional terms.
+        terms: &[],
+        rank_fallback: &[],
+        principal_point: [2, 3],
+        image_centre: pixel_centre,
+        focal_pair: Some([0, 1]),
+        // ξ = −0.2, α = 0.6 (a typical fitted lens; near the axis r ≈ θ/(1 + ξ), 25 % more
+        // than K's pinhole, within the reach of the solve). Not ξ = 0: there d2 = 1 and
+        // D = α + (1 − α) cos θ, so fx, ξ and α all move the radius within the span of
+        // {1, cos θ}: a rank-deficient start.
+        from_pinhole: |k, _, _, _| {
+            let mut p = focal_centre_then_zeros(k, 0);
+            p.extend([-0.2, 0.6]);
+            p
+        },
+    }),
+    pinhole_part: Some(first_four),
+    opencv: None,
+};
 
 /// The radial map of the double sphere camera, parameters `[xi, alpha]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -193,7 +226,7 @@ impl DistortionMap for DoubleSphereLens {
         }
         let factor = (mz * xi + disc.sqrt()) / (mz * mz + r2);
         let ray = nalgebra::Vector3::new(factor * xd.x, factor * xd.y, factor * mz - xi);
-        let xe = AngleProjection.project(&ray)?;
+        let xe = Equidistant.project(&ray)?;
         self.images_angle(xe.norm()).then_some(xe)
     }
 }
@@ -338,5 +371,13 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    #[ignore = "needs the wide-angle start of issue #11 step 3 (wide-registry): from Zhang's pinhole K (fx 1079 for a true 350) ξ and α are undetermined at the start (rank check)"]
+    fn noise_free_calibration_recovers_every_parameter() {
+        // A Kalibr/basalt-like 190° fisheye, boards up to 85° off the axis.
+        let truth = DoubleSphere::from_params(&[350.0, 351.5, 515.0, 508.0, -0.21, 0.59]).unwrap();
+        wide_check::noise_free_recovery(&truth, "double-sphere", (1024, 1024), 85.0);
     }
 }

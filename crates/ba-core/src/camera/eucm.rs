@@ -7,7 +7,7 @@
 //! ```
 //! As the double sphere model ([`super::double_sphere`]) it is a radial map of the angle `θ`
 //! off the axis alone: with `s = sin θ`, `c = cos θ` it is the [`EucmLens`] on the
-//! [`AngleProjection`]:
+//! [`Equidistant`] projection:
 //! ```text
 //! r(θ) = s / D,   D = α d + (1 − α) c,   d = √(β s² + c²)
 //! r'(θ) = N / D²,  N = α c / d + 1 − α
@@ -28,15 +28,45 @@
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 
-use super::angular::{AngleProjection, RadialAt, radial, sinc};
+use super::angular::{RadialAt, radial, sinc};
 use super::double_sphere::max_angle;
+use super::registry::{
+    CalibrationEntry, Camera, ModelEntry, first_four, focal_centre_then_zeros, pixel_centre,
+};
 use super::{
-    Composed, DistortionMap, FocalCentre, ParamColumns, ProjectionMap, expect_len, finite, positive,
+    CameraModel, Composed, DistortionMap, Equidistant, FocalCentre, ParamColumns, ProjectionMap,
+    expect_len, finite, positive,
 };
 use crate::{Error, Result};
 
 /// The extended unified camera `[fx, fy, cx, cy, alpha, beta]` (see [`super::eucm`]).
-pub type Eucm = Composed<AngleProjection, EucmLens, FocalCentre, 6>;
+pub type Eucm = Composed<Equidistant, EucmLens, FocalCentre, 6>;
+
+/// The registry entry of `eucm`.
+pub const ENTRY: ModelEntry = ModelEntry {
+    name: "eucm",
+    summary: "fx fy cx cy alpha beta: extended unified camera model (Khomutenko et al. 2016), \
+              lenses up to and beyond 180°",
+    param_names: &<Eucm as CameraModel<6>>::PARAM_NAMES,
+    build: |p, _| Ok(Camera::Eucm(Eucm::from_params(p)?)),
+    wide_angle: true,
+    calibration: Some(CalibrationEntry {
+        // α and β are always estimated: no optional terms.
+        terms: &[],
+        rank_fallback: &[],
+        principal_point: [2, 3],
+        image_centre: pixel_centre,
+        focal_pair: Some([0, 1]),
+        // α = ½, β = 1: the stereographic lens r = 2 tan(θ/2) (the pinhole near the axis).
+        from_pinhole: |k, _, _, _| {
+            let mut p = focal_centre_then_zeros(k, 0);
+            p.extend([0.5, 1.0]);
+            p
+        },
+    }),
+    pinhole_part: Some(first_four),
+    opencv: None,
+};
 
 /// The radial map of the extended unified camera, parameters `[alpha, beta]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -155,7 +185,7 @@ impl DistortionMap for EucmLens {
             return None;
         }
         let mz = (1.0 - beta * alpha * alpha * r2) / mz_den;
-        let xe = AngleProjection.project(&Vector3::new(xd.x, xd.y, mz))?;
+        let xe = Equidistant.project(&Vector3::new(xd.x, xd.y, mz))?;
         self.images_angle(xe.norm()).then_some(xe)
     }
 }
@@ -273,5 +303,11 @@ mod tests {
         assert!(cam.unproject(&beyond).is_none());
         assert!(Eucm::from_params(&[300.0, 300.0, 320.0, 240.0, 1.2, 1.0]).is_err());
         assert!(Eucm::from_params(&[300.0, 300.0, 320.0, 240.0, 0.5, 0.0]).is_err());
+    }
+
+    #[test]
+    fn noise_free_calibration_recovers_every_parameter() {
+        let truth = Eucm::from_params(&[380.0, 381.0, 509.0, 514.0, 0.62, 1.08]).unwrap();
+        wide_check::noise_free_recovery(&truth, "eucm", (1024, 1024), 85.0);
     }
 }

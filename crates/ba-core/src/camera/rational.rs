@@ -30,8 +30,13 @@
 
 use nalgebra::{Matrix2, SMatrix, Vector2};
 
+use super::registry::{
+    CalibrationEntry, Camera, ModelEntry, OpenCvCamera, OpenCvFlavour, first_four,
+    focal_centre_then_zeros, k_from_params, pixel_centre,
+};
 use super::{
-    Composed, DistortionMap, FocalCentre, ParamColumns, Perspective, expect_len, finite, newton,
+    CameraModel, Composed, DistortionMap, FocalCentre, ParamColumns, Perspective, expect_len,
+    finite, newton,
 };
 use crate::Result;
 
@@ -39,6 +44,67 @@ use crate::Result;
 pub type Rational = Composed<Perspective, RationalDistortion, FocalCentre, 12>;
 /// The rational model with thin prism terms, `[…, p1, p2, s1, s2, s3, s4]`.
 pub type RationalPrism = Composed<Perspective, RationalThinPrism, FocalCentre, 16>;
+
+/// How calibration treats `rational`: every coefficient may be freed or held at 0.
+const CALIBRATION: CalibrationEntry = CalibrationEntry {
+    terms: &[4, 5, 6, 7, 8, 9, 10, 11],
+    // k6, k5, k4, k3, p1, p2, k2, k1
+    rank_fallback: &[5, 4, 3, 2, 6, 7, 1, 0],
+    principal_point: [2, 3],
+    image_centre: pixel_centre,
+    focal_pair: Some([0, 1]),
+    from_pinhole: |k, _, _, _| rational_start(k, 8),
+};
+
+/// The start of a rational fit: the pinhole `K` and zero coefficients except `k4 = 0.1`. At
+/// `k = 0` the columns of `k1` and `k4` (and `k2`/`k5`, `k3`/`k6`) are exactly opposite
+/// (`∂x_d/∂k1 = x r²/b = −∂x_d/∂k4` where `g = 1`), a rank-deficient start; with `k4 ≠ 0`
+/// the ratio `−g(r)` varies over the image.
+fn rational_start(k: &nalgebra::Matrix3<f64>, coefficients: usize) -> Vec<f64> {
+    let mut p = focal_centre_then_zeros(k, coefficients);
+    p[7] = 0.1;
+    p
+}
+
+/// The registry entry of `rational`.
+pub const ENTRY: ModelEntry = ModelEntry {
+    name: "rational",
+    summary: "fx fy cx cy k1 k2 k3 k4 k5 k6 p1 p2: OpenCV's rational model \
+              (CALIB_RATIONAL_MODEL)",
+    param_names: &<Rational as CameraModel<12>>::PARAM_NAMES,
+    build: |p, _| Ok(Camera::Rational(Rational::from_params(p)?)),
+    wide_angle: false,
+    calibration: Some(CALIBRATION),
+    pinhole_part: Some(first_four),
+    opencv: Some(|c| {
+        let p = c.params();
+        let mut d = vec![p[4], p[5], p[10], p[11], p[6], p[7], p[8], p[9]];
+        d.extend_from_slice(&p[12..]);
+        Ok(OpenCvCamera {
+            k: k_from_params(&p),
+            d,
+            flavour: OpenCvFlavour::Standard,
+            note: None,
+        })
+    }),
+};
+
+/// The registry entry of `rational-prism` (its OpenCV form is [`ENTRY`]'s with `s1 … s4`).
+pub const PRISM_ENTRY: ModelEntry = ModelEntry {
+    name: "rational-prism",
+    summary: "fx fy cx cy k1 k2 k3 k4 k5 k6 p1 p2 s1 s2 s3 s4: OpenCV's rational model with thin \
+              prism terms (CALIB_RATIONAL_MODEL | CALIB_THIN_PRISM_MODEL)",
+    param_names: &<RationalPrism as CameraModel<16>>::PARAM_NAMES,
+    build: |p, _| Ok(Camera::RationalPrism(RationalPrism::from_params(p)?)),
+    calibration: Some(CalibrationEntry {
+        terms: &[4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15],
+        // s4, s3, s2, s1, then as `rational`
+        rank_fallback: &[11, 10, 9, 8, 5, 4, 3, 2, 6, 7, 1, 0],
+        from_pinhole: |k, _, _, _| rational_start(k, 12),
+        ..CALIBRATION
+    }),
+    ..ENTRY
+};
 
 /// All twelve coefficients `[k1 … k6, p1, p2, s1 … s4]` (the prism terms 0 for
 /// [`RationalDistortion`]).
@@ -400,5 +466,19 @@ mod tests {
             }
         }
         assert!(worst < 1e-9, "worst difference to OpenCV {worst} px");
+    }
+
+    #[test]
+    #[ignore = "needs the strong-distortion start of issue #11 step 3 (wide-registry): Zhang's K fails on this wide-angle scene"]
+    fn noise_free_calibration_recovers_every_parameter() {
+        // A wide-angle lens (boards up to 70° off the axis, normalized radius up to 3.4): on
+        // a narrow field (≤ 48°) the six radial terms are not separable (the scaled normal
+        // matrix's smallest eigenvalue is 6e-14, below the solver's rank tolerance), here it
+        // is 1e-6.
+        let truth = Rational::from_params(&[
+            450.0, 451.0, 641.0, 478.0, 0.12, -0.05, 0.004, 0.42, -0.06, 0.008, 6e-4, -4e-4,
+        ])
+        .unwrap();
+        super::super::wide_check::noise_free_recovery(&truth, "rational", (1280, 960), 70.0);
     }
 }

@@ -318,3 +318,43 @@ pub(crate) fn chessboard_observations<const N: usize, C: CameraModel<N>>(
     crate::io::observations::read_str(&text, std::path::Path::new("simulated"))
         .unwrap_or_else(|e| panic!("simulated observations: {e}"))
 }
+
+/// Calibrates the noise-free chessboard scene of [`chessboard_observations`] (12 views) seen
+/// by `truth` with `--model name`, and asserts that every parameter is recovered to 1e-6
+/// relative (absolute 1e-9 for a parameter whose truth is 0) and the RMS is below 1e-6 px.
+pub(crate) fn noise_free_recovery<const N: usize, C: CameraModel<N>>(
+    truth: &C,
+    name: &str,
+    size: (u32, u32),
+    max_angle_deg: f64,
+) {
+    use crate::calib::{CalibrateOptions, ModelRequest, calibrate};
+    let obs = chessboard_observations(truth, size, max_angle_deg, 12, 5);
+    let options = CalibrateOptions {
+        model: ModelRequest::parse(name).unwrap(),
+        threads: 1,
+        ..CalibrateOptions::default()
+    };
+    let cal = calibrate(&obs, &options).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let got = cal.cameras[0].camera.params();
+    assert_eq!(cal.cameras[0].camera.entry().name, name);
+    let mut worst = 0.0_f64;
+    for (k, (g, t)) in got.iter().zip(truth.params().iter()).enumerate() {
+        let err = if *t == 0.0 {
+            g.abs() / 1e-3
+        } else {
+            (g - t).abs() / t.abs()
+        };
+        assert!(
+            err <= 1e-6,
+            "{name}: {} = {g}, truth {t} (relative error {err:.2e})",
+            C::PARAM_NAMES[k]
+        );
+        worst = worst.max(err);
+    }
+    assert!(cal.rms_px < 1e-6, "{name}: RMS {} px", cal.rms_px);
+    eprintln!(
+        "{name}: noise-free worst relative error {worst:.2e}, RMS {:.2e} px",
+        cal.rms_px
+    );
+}
