@@ -531,3 +531,59 @@ fn usage_errors_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
     }
 }
+
+#[test]
+fn kb4_reaches_opencv_fisheye_optimum_on_the_boofcv_set_from_its_own_start() {
+    // OpenCV's optimum (cv2.fisheye.calibrate, careful start) on the views whose corners lie
+    // within 90°, stored by scripts/compare_opencv_fisheye.py --write-fixture.
+    let optimum = read_json(&fixture("boofcv-fisheye/opencv-fisheye-optimum.json"));
+    let views: Vec<&str> = optimum["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    let mut obs = read_json(&fixture("boofcv-fisheye/observations.json"));
+    let frames: Vec<Value> = obs["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| views.contains(&f["id"].as_str().unwrap()))
+        .cloned()
+        .collect();
+    assert_eq!(frames.len(), views.len());
+    obs["frames"] = Value::Array(frames);
+    let dir = tempfile::tempdir().unwrap();
+    let obs_path = dir.path().join("obs.json");
+    std::fs::write(&obs_path, serde_json::to_vec(&obs).unwrap()).unwrap();
+    let cal_path = dir.path().join("cal.json");
+    let out = run(&[
+        "calibrate",
+        s(&obs_path),
+        "--model",
+        "kb4",
+        "-o",
+        s(&cal_path),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("wide-angle start"),
+        "{}",
+        stderr(&out)
+    );
+    let cal = read_json(&cal_path);
+    let cam = &cal["cameras"]["fisheye"];
+    assert_eq!(cam["model"], "kb4");
+    let rms = num(&cal["rms_px"]);
+    let want = num(&optimum["rms_px"]);
+    assert!((rms - want).abs() <= 1e-4, "RMS {rms} vs OpenCV {want}");
+    for name in ["fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"] {
+        let got = num(&cam["intrinsics"][name]);
+        let cv = num(&optimum["intrinsics"][name]);
+        let sd = num(&cam["std"][name]);
+        assert!(
+            (got - cv).abs() <= 0.1 * sd,
+            "{name}: {got} vs OpenCV {cv} (σ {sd})"
+        );
+    }
+}

@@ -29,8 +29,8 @@ use crate::{Error, Result};
 pub struct CameraStart {
     /// `K` of the linear estimate.
     pub k: Matrix3<f64>,
-    /// Where it came from.
-    pub source: IntrinsicsSource,
+    /// How it was found (a sentence for the log, [`describe_source`]).
+    pub description: String,
     /// Per `(frame, view)` of this camera: its `cam_from_target`, or why it was excluded.
     pub views: Vec<((usize, usize), std::result::Result<Pose, String>)>,
 }
@@ -82,7 +82,7 @@ pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart
         .collect();
     Ok(CameraStart {
         k: init.k,
-        source: init.source,
+        description: describe_source(&init.source),
         views,
     })
 }

@@ -9,7 +9,7 @@ use nalgebra::DMatrix;
 
 use super::data::CalibrationData;
 use super::fit::{CameraSetup, FitOutcome, FitState, Layout, fit, solve_options};
-use super::initial::{camera_start, describe_source, image_centre, params_from_k};
+use super::initial::{camera_start, image_centre, params_from_k};
 use super::model::{Family, FixedParam, ModelRequest, ModelSpec};
 use super::quality::{ObservationResidual, Quality, assess, baseline_and_rotation, rms_of};
 use super::rig::place_cameras;
@@ -553,8 +553,12 @@ impl Run<'_> {
         let mut excluded = Vec::new();
         for c in 0..n_cams {
             let info = &data.cameras[c];
-            let start = camera_start(data, c)?;
-            let how = describe_source(&start.source);
+            let start = if self.setups[c].family.entry().wide_angle {
+                super::wide_start::equidistant_start(data, c)?
+            } else {
+                camera_start(data, c)?
+            };
+            let how = start.description.clone();
             self.logger.info(format!("camera \"{}\": {how}", info.name));
             initialisation.push(how);
             let mut usable = 0;

@@ -26,7 +26,7 @@
 pub mod calibration;
 pub mod dlt;
 pub mod homography;
-mod linear;
+pub(crate) mod linear;
 pub mod normalize;
 pub mod photogrammetric;
 pub mod planarity;
