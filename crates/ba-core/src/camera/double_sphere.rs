@@ -374,7 +374,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "needs the wide-angle start of issue #11 step 3 (wide-registry): from Zhang's pinhole K (fx 1079 for a true 350) ξ and α are undetermined at the start (rank check)"]
     fn noise_free_calibration_recovers_every_parameter() {
         // A Kalibr/basalt-like 190° fisheye, boards up to 85° off the axis.
         let truth = DoubleSphere::from_params(&[350.0, 351.5, 515.0, 508.0, -0.21, 0.59]).unwrap();
