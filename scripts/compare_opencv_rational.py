@@ -143,7 +143,10 @@ def one_camera(obs: Observations, obs_path: str, camera: str, bacal: str, workdi
     proc = subprocess.run([bacal, "calibrate", cam_obs, "--model", "rational", "-o", cal_path, "-q"],
                           capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"bacal calibrate failed ({proc.returncode}): {proc.stderr.strip()}")
+        return {"camera": camera, "views": len(objs), "observations": int(sum(len(o) for o in objs)),
+                "opencv_rms_returned": float(rms_ret), "opencv_rms": cv_rms,
+                "opencv_polished_rms": pol_rms, "polish_steps": steps, "polish_last_step_sigma": last,
+                "bacal_error": proc.stderr.strip(), "pass": False}
     with open(cal_path) as f:
         cal = json.load(f)
     bc = cal["cameras"][camera]
@@ -183,6 +186,12 @@ def main() -> int:
     else:
         for r in results:
             print(f"{r['camera']}: {r['views']} views, {r['observations']} points")
+            if "bacal_error" in r:
+                print(f"  OpenCV RMS {r['opencv_rms']:.6f} px (returned {r['opencv_rms_returned']:.6f}); polished "
+                      f"{r['opencv_polished_rms']:.6f} px after {r['polish_steps']} LM steps "
+                      f"(last Gauss–Newton step {r['polish_last_step_sigma']:.2g} σ)")
+                print(f"  bacal FAILED: {r['bacal_error']}")
+                continue
             print(f"  RMS px: bacal {r['bacal_rms']:.6f}, OpenCV {r['opencv_rms']:.6f} "
                   f"(returned {r['opencv_rms_returned']:.6f}), OpenCV polished {r['opencv_polished_rms']:.6f} "
                   f"({r['polish_steps']} GN steps) {'ok' if r['rms_pass'] else 'FAIL'}")

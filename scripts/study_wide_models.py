@@ -181,13 +181,23 @@ def study(model: str, args, workdir: str) -> dict:
     poses = scene(model, args.views, seed=11)
     names = list(truth)
     if args.runs == 0:
-        cam = run_bacal(args.bacal, model, observations(model, poses, 0.0, 0), workdir, f"{model}-nf")
+        try:
+            cam = run_bacal(args.bacal, model, observations(model, poses, 0.0, 0), workdir, f"{model}-nf")
+        except RuntimeError as e:
+            return {"model": model, "error": str(e), "worst": math.inf, "pass": False}
         rel = {n: abs(cam["intrinsics"][n] - truth[n]) / max(abs(truth[n]), 1e-300) for n in names}
         worst = max(rel.values())
         return {"model": model, "noise_free_relative_error": rel, "worst": worst, "pass": worst <= 1e-6}
     errors, sigmas = {n: [] for n in names}, {n: [] for n in names}
+    failures = []
     for run in range(args.runs):
-        cam = run_bacal(args.bacal, model, observations(model, poses, args.noise_px, run + 1), workdir, f"{model}-{run}")
+        try:
+            cam = run_bacal(args.bacal, model, observations(model, poses, args.noise_px, run + 1), workdir, f"{model}-{run}")
+        except RuntimeError as e:
+            failures.append(str(e))
+            if len(failures) >= 3 and not errors[names[0]]:
+                return {"model": model, "runs": run + 1, "error": failures[0], "pass": False}
+            continue
         for n in names:
             errors[n].append(cam["intrinsics"][n] - truth[n])
             sigmas[n].append(cam["std"][n])
@@ -202,8 +212,9 @@ def study(model: str, args, workdir: str) -> dict:
         rows.append({"param": n, "truth": truth[n], "empirical_std": float(np.std(e, ddof=1)),
                      "reported_sigma_rms": float(math.sqrt(np.mean(s * s))), "ratio": ratio,
                      "coverage_1.96": cover, "bias_in_std": bias, "pass": good})
-    return {"model": model, "runs": args.runs, "noise_px": args.noise_px, "views": args.views,
-            "params": rows, "pass": ok}
+    return {"model": model, "runs": args.runs, "failed_runs": len(failures),
+            "first_failure": failures[0] if failures else None, "noise_px": args.noise_px,
+            "views": args.views, "params": rows, "pass": ok and not failures}
 
 
 def main() -> int:
@@ -225,11 +236,14 @@ def main() -> int:
             results.append(res)
             if args.json:
                 continue
+            if "error" in res:
+                print(f"{model}: FAIL: {res['error']}")
+                continue
             if args.runs == 0:
                 print(f"{model}: noise-free worst relative error {res['worst']:.2e} "
                       f"({'pass' if res['pass'] else 'FAIL'})")
                 continue
-            print(f"{model}: {args.runs} runs, {args.views} views, noise {args.noise_px} px")
+            print(f"{model}: {args.runs} runs ({res['failed_runs']} failed), {args.views} views, noise {args.noise_px} px")
             print(f"  {'param':6} {'truth':>10} {'emp.std':>10} {'σ rep.':>10} {'ratio':>6} {'cover':>6} {'bias':>6}")
             for r in res["params"]:
                 print(f"  {r['param']:6} {r['truth']:10.4g} {r['empirical_std']:10.3e} {r['reported_sigma_rms']:10.3e} "
