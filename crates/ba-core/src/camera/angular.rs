@@ -1,6 +1,6 @@
 //! The radial maps of the wide-angle models [`super::double_sphere`] and [`super::eucm`]:
 //! functions `r(θ)` of the angle off the axis alone, applied on the equidistant projection
-//! [`super::Equidistant`] (`x_e = θ (X, Y)/ρ`, `|x_e| = θ`, defined beyond 90°). [`radial`]
+//! [`super::Equidistant`] (`x_e = θ (X, Y)/ρ`, `|x_e| = θ`, defined beyond 90°). `radial`
 //! writes their chain rule once:
 //! ```text
 //! x_d = q x_e,   q = r(θ)/θ

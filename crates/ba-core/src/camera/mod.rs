@@ -27,7 +27,7 @@
 //! the camera; a wide-angle model (e.g. [`Kb4`]) when it is more than [`MIN_DEPTH`] from the
 //! camera centre and within the model's field of view. Otherwise `project` returns `None`.
 
-pub mod angular;
+mod angular;
 pub mod bal;
 pub mod brown;
 pub mod convert;
