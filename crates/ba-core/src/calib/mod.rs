@@ -28,6 +28,7 @@ pub(crate) mod residual;
 pub(crate) mod rig;
 pub mod select;
 pub mod text;
+pub mod validity;
 pub(crate) mod wide_start;
 
 mod pipeline;

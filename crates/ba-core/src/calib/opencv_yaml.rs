@@ -12,7 +12,8 @@
 //! ```
 //! `camera_matrix` is `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]` and `distortion_coefficients`
 //! a 1 × 5 `opencv-matrix` in OpenCV's order `k1 k2 p1 p2 k3` (bacal's brown order is
-//! `k1 k2 k3 p1 p2`). `R`, `T` map the first camera's frame to the second's, `X₂ = R X₁ + T`,
+//! `k1 k2 k3 p1 p2`); a `kb4` camera's is `cv2.fisheye`'s `D`, 4 × 1 `k1 k2 k3 k4` (the
+//! mapping is each model's registry entry). `R`, `T` map the first camera's frame to the second's, `X₂ = R X₁ + T`,
 //! as `cv2.stereoCalibrate` returns them. A `pinhole` camera has zero distortion; a
 //! `photogrammetric` camera is converted to the closest `brown` camera
 //! ([`crate::camera::convert::brown_from_photogrammetric`]) and the conversion error is
@@ -30,7 +31,7 @@ use crate::geometry::Pose;
 
 /// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted
 /// (the model's registry entry maps it).
-fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, Vec<f64>, Option<String>)> {
+fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, Vec<f64>, Option<String>, bool)> {
     let to_opencv = camera.entry().opencv.ok_or_else(|| {
         crate::Error::Invalid(format!(
             "a {} camera has no OpenCV equivalent here",
@@ -38,7 +39,8 @@ fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, Vec<f64>, Option<Stri
         ))
     })?;
     let c = to_opencv(camera)?;
-    Ok((c.k, c.d, c.note))
+    let fisheye = c.flavour == crate::camera::registry::OpenCvFlavour::Fisheye;
+    Ok((c.k, c.d, c.note, fisheye))
 }
 
 /// A valid FileStorage key for `name`.
@@ -102,24 +104,33 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
     let mut notes = Vec::new();
     let mut converted = Vec::with_capacity(cal.cameras.len());
     for c in &cal.cameras {
-        let (k, d, note) = opencv_camera(&c.camera)?;
+        let (k, d, note, fisheye) = opencv_camera(&c.camera)?;
         if let Some(n) = note {
             notes.push(format!("camera \"{}\": {n}", c.name));
         }
-        converted.push((k, d));
+        // cv2.fisheye reads D as 4 × 1; calibrateCamera's D is a row.
+        let shape = if fisheye { (d.len(), 1) } else { (1, d.len()) };
+        converted.push((k, (d, shape)));
     }
     if let ([c], [(k, d)]) = (cal.cameras.as_slice(), converted.as_slice()) {
         let _ = writeln!(out, "image_width: {}", c.width);
         let _ = writeln!(out, "image_height: {}", c.height);
         matrix(&mut out, "", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "", "distortion_coefficients", 1, d.len(), d);
+        matrix(&mut out, "", "distortion_coefficients", d.1.0, d.1.1, &d.0);
     }
     for (c, (k, d)) in cal.cameras.iter().zip(&converted) {
         let _ = writeln!(out, "{}:", key(&c.name));
         let _ = writeln!(out, "   image_width: {}", c.width);
         let _ = writeln!(out, "   image_height: {}", c.height);
         matrix(&mut out, "   ", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "   ", "distortion_coefficients", 1, d.len(), d);
+        matrix(
+            &mut out,
+            "   ",
+            "distortion_coefficients",
+            d.1.0,
+            d.1.1,
+            &d.0,
+        );
         matrix(
             &mut out,
             "   ",
@@ -138,9 +149,9 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
         // second_from_first = (rig_from_second)⁻¹ · rig_from_first
         let b_from_a = b.rig_from_camera.inverse() * a.rig_from_camera;
         matrix(&mut out, "", "M1", 3, 3, &row_major(ka));
-        matrix(&mut out, "", "D1", 1, da.len(), da);
+        matrix(&mut out, "", "D1", da.1.0, da.1.1, &da.0);
         matrix(&mut out, "", "M2", 3, 3, &row_major(kb));
-        matrix(&mut out, "", "D2", 1, db.len(), db);
+        matrix(&mut out, "", "D2", db.1.0, db.1.1, &db.0);
         matrix(&mut out, "", "R", 3, 3, &row_major(&rotation(&b_from_a)));
         let t = b_from_a.translation;
         matrix(&mut out, "", "T", 3, 1, &[t.x, t.y, t.z]);

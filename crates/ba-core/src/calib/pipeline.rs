@@ -936,6 +936,7 @@ impl Run<'_> {
         )?;
         let rms_px = rms_of(&quality.residuals, |_| true).unwrap_or(f64::NAN);
         warn_about_quality(&mut self.logger, &quality, report.parameters, options);
+        warn_about_validity(&mut self.logger, &self.data, &models);
         let cameras = camera_results(
             &self.data,
             &self.setups,
@@ -1012,6 +1013,60 @@ fn camera_models(
         )?);
     }
     Ok(models)
+}
+
+/// The model validity checks of every camera ([`super::validity`]): a warning where the
+/// fitted mapping folds, a note on how far the corners reach.
+fn warn_about_validity(logger: &mut Logger<'_>, data: &CalibrationData, models: &[Camera]) {
+    for (c, camera) in models.iter().enumerate() {
+        let info = &data.cameras[c];
+        let pixels = data
+            .frames
+            .iter()
+            .flat_map(|f| f.views.iter())
+            .filter(|v| v.camera == c)
+            .flat_map(|v| v.pixels.iter());
+        let Some(v) = super::validity::check(camera, info.width, info.height, pixels) else {
+            continue;
+        };
+        let reach = 100.0 * v.reach();
+        logger.info(format!(
+            "camera \"{}\": corners reach {reach:.0} % of the distance from the principal point \
+             to the farthest image corner ({:.0} of {:.0} px){}",
+            info.name,
+            v.farthest_px,
+            v.image_corner_px,
+            if v.reach() < super::validity::COVERED {
+                "; the image corners are not covered"
+            } else {
+                ""
+            }
+        ));
+        if let Some(fold) = v.fold {
+            logger.warn(format!(
+                "camera \"{}\": the fitted {} mapping folds (is no longer monotonic in the angle \
+                 off the axis) at {:.1}°, {:.0} px from the principal point, {}: the model does \
+                 not represent this lens there ({})",
+                info.name,
+                camera.model_name(),
+                fold.angle_deg,
+                fold.radius_px,
+                if fold.inside_image {
+                    "inside the image".to_string()
+                } else {
+                    format!(
+                        "within 10 % beyond the farthest corner ({:.0} px)",
+                        v.farthest_px
+                    )
+                },
+                if camera.entry().wide_angle {
+                    "fewer distortion terms, or views that reach farther out, may help"
+                } else {
+                    "try a fisheye model: --model kb4"
+                }
+            ));
+        }
+    }
 }
 
 /// Warnings on the conditioning, the numerical rank and the high correlations.
