@@ -48,6 +48,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 # Case name -> why its output changed on purpose (the issue and defect it fixes).
+_VALIDITY = ("#11 model validity checks on every calibration: a note on how far the corners "
+             "reach (stderr and the summary's `notes`); no fold warning on these fixtures")
 DELIBERATE: dict[str, str] = {
     "calibrate-error-one-view-stereo-sim": "#15/#16 exit codes: one view that is usable in "
     "itself but does not determine the intrinsics exits 1 like the mono case (was 2)",
@@ -63,6 +65,24 @@ DELIBERATE: dict[str, str] = {
     "image input (`--images IMAGE… --board SPEC`)",
     "undistort-error-image-garbage": "#10 images: undistort reads images through "
     "detect::load (truncated JPEGs refused); the message names the file once, then the fault",
+    "calibrate-chessboard": _VALIDITY,
+    "calibrate-chessboard-json": _VALIDITY,
+    "calibrate-opencv-left": _VALIDITY,
+    "calibrate-opencv-left-brown": _VALIDITY,
+    "calibrate-opencv-left-fix": _VALIDITY,
+    "calibrate-opencv-left-fixvalue": _VALIDITY,
+    "calibrate-opencv-left-pinhole": _VALIDITY,
+    "calibrate-opencv-stereo": _VALIDITY,
+    "calibrate-opencv-stereo-text": _VALIDITY,
+    "calibrate-partly-bad": _VALIDITY,
+    "calibrate-sim-photogrammetric": _VALIDITY,
+    "calibrate-sim-pinhole": _VALIDITY,
+    "calibrate-stereo": _VALIDITY,
+    "calibrate-stereo-json": _VALIDITY,
+    "calibrate-stereo-yaml": _VALIDITY,
+    "calibrate-thesis-text": _VALIDITY,
+    "calibrate-thesis-two-plane": _VALIDITY,
+    "calibrate-thesis-two-plane-json": _VALIDITY,
 }
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')

@@ -587,3 +587,26 @@ fn kb4_reaches_opencv_fisheye_optimum_on_the_boofcv_set_from_its_own_start() {
         );
     }
 }
+
+#[test]
+fn brown_on_the_fisheye_set_carries_the_fold_warning_and_the_reach_note() {
+    let dir = tempfile::tempdir().unwrap();
+    let cal_path = dir.path().join("cal.json");
+    let obs = fixture("boofcv-fisheye/observations.json");
+    let out = run(&["calibrate", s(&obs), "--model", "brown", "-o", s(&cal_path)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("the fitted brown mapping folds") && err.contains("inside the image"),
+        "{err}"
+    );
+    assert!(err.contains("the image corners are not covered"), "{err}");
+    let cal = read_json(&cal_path);
+    let warnings = cal["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("mapping folds")),
+        "{warnings:?}"
+    );
+}

@@ -31,7 +31,10 @@ use crate::geometry::Pose;
 
 /// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted
 /// (the model's registry entry maps it).
-fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, Vec<f64>, Option<String>, bool)> {
+/// `(K, D, note, whether D is cv2.fisheye's)` of a camera.
+type OpenCvParts = (Matrix3<f64>, Vec<f64>, Option<String>, bool);
+
+fn opencv_camera(camera: &Camera) -> Result<OpenCvParts> {
     let to_opencv = camera.entry().opencv.ok_or_else(|| {
         crate::Error::Invalid(format!(
             "a {} camera has no OpenCV equivalent here",

@@ -45,7 +45,8 @@ struct PlaneView {
 fn ray(uv: &Vector2<f64>, f: f64, c: &Vector2<f64>) -> Option<Vector3<f64>> {
     let d = (uv - c) / f;
     let theta = d.norm();
-    if !(theta < std::f64::consts::PI) {
+    let below = theta < std::f64::consts::PI; // false for NaN
+    if !below {
         return None;
     }
     let s = if theta > 1e-12 {
@@ -62,7 +63,8 @@ fn sphere_homography(plane: &[Vector2<f64>], rays: &[Vector3<f64>]) -> Result<(M
     let n = plane.len() as f64;
     let mean = plane.iter().fold(Vector2::zeros(), |a, p| a + p) / n;
     let spread = plane.iter().map(|p| (p - mean).norm()).sum::<f64>() / n;
-    if !(spread > 0.0) {
+    let spread_ok = spread > 0.0; // false for NaN
+    if !spread_ok {
         return Err(Error::Invalid("the plane points coincide".into()));
     }
     let s = std::f64::consts::SQRT_2 / spread;
@@ -87,7 +89,8 @@ fn sphere_homography(plane: &[Vector2<f64>], rays: &[Vector3<f64>]) -> Result<(M
     for (p, b) in plane.iter().zip(rays) {
         let y = hm * Vector3::new(p.x, p.y, 1.0);
         let norm2 = y.norm_squared();
-        if !(norm2 > 0.0) {
+        let norm_ok = norm2 > 0.0; // false for NaN
+        if !norm_ok {
             return Err(Error::Invalid("degenerate sphere homography".into()));
         }
         residual += b.cross(&y).norm_squared() / norm2;
@@ -96,7 +99,8 @@ fn sphere_homography(plane: &[Vector2<f64>], rays: &[Vector3<f64>]) -> Result<(M
     // long focal length, which shrinks every angle, does not shrink the cost with them.
     let mean_ray = rays.iter().fold(Vector3::zeros(), |a, b| a + b).normalize();
     let extent: f64 = rays.iter().map(|b| b.cross(&mean_ray).norm_squared()).sum();
-    if !(extent > 0.0) {
+    let extent_ok = extent > 0.0; // false for NaN
+    if !extent_ok {
         return Err(Error::Invalid("the rays of the view coincide".into()));
     }
     Ok((hm, residual / extent))
