@@ -29,6 +29,8 @@ pub(crate) mod rig;
 pub mod select;
 pub mod summary;
 pub mod text;
+pub mod validity;
+pub(crate) mod wide_start;
 
 mod pipeline;
 

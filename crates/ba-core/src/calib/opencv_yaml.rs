@@ -12,7 +12,8 @@
 //! ```
 //! `camera_matrix` is `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]` and `distortion_coefficients`
 //! a 1 × 5 `opencv-matrix` in OpenCV's order `k1 k2 p1 p2 k3` (bacal's brown order is
-//! `k1 k2 k3 p1 p2`). `R`, `T` map the first camera's frame to the second's, `X₂ = R X₁ + T`,
+//! `k1 k2 k3 p1 p2`); a `kb4` camera's is `cv2.fisheye`'s `D`, 4 × 1 `k1 k2 k3 k4` (the
+//! mapping is each model's registry entry). `R`, `T` map the first camera's frame to the second's, `X₂ = R X₁ + T`,
 //! as `cv2.stereoCalibrate` returns them. A `pinhole` camera has zero distortion; a
 //! `photogrammetric` camera is converted to the closest `brown` camera
 //! ([`crate::camera::convert::brown_from_photogrammetric`]) and the conversion error is
@@ -26,35 +27,23 @@ use nalgebra::Matrix3;
 use super::pipeline::Calibrated;
 use crate::Result;
 use crate::camera::Camera;
-use crate::camera::convert::brown_from_photogrammetric;
 use crate::geometry::Pose;
 
-/// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted.
-fn opencv_camera(camera: &Camera) -> Result<(Matrix3<f64>, [f64; 5], Option<String>)> {
-    let k = |p: &[f64]| Matrix3::new(p[0], 0.0, p[2], 0.0, p[1], p[3], 0.0, 0.0, 1.0);
-    match camera {
-        Camera::Pinhole(_) => Ok((k(&camera.params()), [0.0; 5], None)),
-        Camera::Brown(_) => {
-            let p = camera.params();
-            Ok((k(&p), [p[4], p[5], p[7], p[8], p[6]], None))
-        }
-        Camera::Photogrammetric(m) => {
-            let conv = brown_from_photogrammetric(m)?;
-            let p = Camera::Brown(conv.camera).params();
-            Ok((
-                k(&p),
-                [p[4], p[5], p[7], p[8], p[6]],
-                Some(format!(
-                    "photogrammetric converted to OpenCV's model: reprojection difference RMS \
-                     {:.3e} px, max {:.3e} px",
-                    conv.rms_error_px, conv.max_error_px
-                )),
-            ))
-        }
-        Camera::Bal(_) => Err(crate::Error::Invalid(
-            "a bal camera has no OpenCV equivalent here".into(),
-        )),
-    }
+/// `(camera matrix, distortion k1 k2 p1 p2 k3)` of a camera, and a note when converted
+/// (the model's registry entry maps it).
+/// `(K, D, note, whether D is cv2.fisheye's)` of a camera.
+type OpenCvParts = (Matrix3<f64>, Vec<f64>, Option<String>, bool);
+
+fn opencv_camera(camera: &Camera) -> Result<OpenCvParts> {
+    let to_opencv = camera.entry().opencv.ok_or_else(|| {
+        crate::Error::Invalid(format!(
+            "a {} camera has no OpenCV equivalent here",
+            camera.model_name()
+        ))
+    })?;
+    let c = to_opencv(camera)?;
+    let fisheye = c.flavour == crate::camera::registry::OpenCvFlavour::Fisheye;
+    Ok((c.k, c.d, c.note, fisheye))
 }
 
 /// A valid FileStorage key for `name`.
@@ -118,24 +107,33 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
     let mut notes = Vec::new();
     let mut converted = Vec::with_capacity(cal.cameras.len());
     for c in &cal.cameras {
-        let (k, d, note) = opencv_camera(&c.camera)?;
+        let (k, d, note, fisheye) = opencv_camera(&c.camera)?;
         if let Some(n) = note {
             notes.push(format!("camera \"{}\": {n}", c.name));
         }
-        converted.push((k, d));
+        // cv2.fisheye reads D as 4 × 1; calibrateCamera's D is a row.
+        let shape = if fisheye { (d.len(), 1) } else { (1, d.len()) };
+        converted.push((k, (d, shape)));
     }
     if let ([c], [(k, d)]) = (cal.cameras.as_slice(), converted.as_slice()) {
         let _ = writeln!(out, "image_width: {}", c.width);
         let _ = writeln!(out, "image_height: {}", c.height);
         matrix(&mut out, "", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "", "distortion_coefficients", 1, 5, d);
+        matrix(&mut out, "", "distortion_coefficients", d.1.0, d.1.1, &d.0);
     }
     for (c, (k, d)) in cal.cameras.iter().zip(&converted) {
         let _ = writeln!(out, "{}:", key(&c.name));
         let _ = writeln!(out, "   image_width: {}", c.width);
         let _ = writeln!(out, "   image_height: {}", c.height);
         matrix(&mut out, "   ", "camera_matrix", 3, 3, &row_major(k));
-        matrix(&mut out, "   ", "distortion_coefficients", 1, 5, d);
+        matrix(
+            &mut out,
+            "   ",
+            "distortion_coefficients",
+            d.1.0,
+            d.1.1,
+            &d.0,
+        );
         matrix(
             &mut out,
             "   ",
@@ -154,9 +152,9 @@ pub fn to_string(cal: &Calibrated) -> Result<(String, Vec<String>)> {
         // second_from_first = (rig_from_second)⁻¹ · rig_from_first
         let b_from_a = b.rig_from_camera.inverse() * a.rig_from_camera;
         matrix(&mut out, "", "M1", 3, 3, &row_major(ka));
-        matrix(&mut out, "", "D1", 1, 5, da);
+        matrix(&mut out, "", "D1", da.1.0, da.1.1, &da.0);
         matrix(&mut out, "", "M2", 3, 3, &row_major(kb));
-        matrix(&mut out, "", "D2", 1, 5, db);
+        matrix(&mut out, "", "D2", db.1.0, db.1.1, &db.0);
         matrix(&mut out, "", "R", 3, 3, &row_major(&rotation(&b_from_a)));
         let t = b_from_a.translation;
         matrix(&mut out, "", "T", 3, 1, &[t.x, t.y, t.z]);
