@@ -1,7 +1,7 @@
 //! The camera-model registry: one [`ModelEntry`] per model, and the one list of models.
 //!
 //! Everything that dispatches on a model goes through here: the dynamic [`Camera`] (its enum,
-//! constructors and `match`es are generated from [`models!`]'s list), the file formats (the
+//! constructors and `match`es are generated from the `models!` list below), the file formats (the
 //! name as written in `bacal.calibration/1`, the parameter names), calibration (which terms
 //! model selection may free or hold at 0, the principal point, the start from a pinhole `K`),
 //! undistortion (the pinhole part) and OpenCV's YAML (the `K`/`D` mapping).
