@@ -48,6 +48,8 @@ pub enum ModelArg {
     Brown,
     /// Seed 001's collinearity model with correction terms.
     Photogrammetric,
+    /// Kannala–Brandt fisheye (OpenCV's cv::fisheye).
+    Kb4,
 }
 
 impl ModelArg {
@@ -56,6 +58,7 @@ impl ModelArg {
             ModelArg::Pinhole => "pinhole",
             ModelArg::Brown => "brown",
             ModelArg::Photogrammetric => "photogrammetric",
+            ModelArg::Kb4 => "kb4",
         }
     }
 }

@@ -74,6 +74,29 @@ fn noise_free_chessboard_recovers_brown_intrinsics() {
     );
 }
 
+#[test]
+fn noise_free_chessboard_recovers_kb4_intrinsics_from_the_wide_start() {
+    let preset = Preset::Chessboard(ChessboardOptions {
+        views: 12,
+        rig: RigKind::Mono,
+        model: "kb4".into(),
+        ..ChessboardOptions::default()
+    });
+    let (s, o) = scene(&preset, 0.0, 3);
+    let cal = calibrate(&o, &fixed("kb4")).unwrap();
+    let truth = s.cameras[0].camera.params();
+    let got = cal.cameras[0].camera.params();
+    for (i, (g, t)) in got.iter().zip(&truth).enumerate() {
+        assert!(rel(*g, *t, 1e-3) < 1e-6, "param {i}: {g} vs {t}");
+    }
+    assert!(cal.rms_px < 1e-6, "rms {}", cal.rms_px);
+    assert!(
+        cal.notes.iter().any(|n| n.contains("wide-angle start")),
+        "{:?}",
+        cal.notes
+    );
+}
+
 /// Intrinsics and exterior orientation (ω φ κ, centre) of the thesis cameras.
 fn thesis_parameters(cameras: &[Camera], cam_from_target: &[Pose]) -> Vec<Vec<f64>> {
     cameras

@@ -82,6 +82,12 @@ fn camera_for(model: &str, brown: &[f64; 9]) -> Result<Camera> {
     match model {
         "brown" => Camera::from_name_and_params("brown", brown, WIDTH, HEIGHT, None),
         "pinhole" => Camera::from_name_and_params("pinhole", &brown[..4], WIDTH, HEIGHT, None),
+        "kb4" => {
+            // A Kannala–Brandt lens with the preset's focal lengths and principal point.
+            let mut p = brown[..4].to_vec();
+            p.extend([0.02, -0.01, 0.003, -0.0005]);
+            Camera::from_name_and_params("kb4", &p, WIDTH, HEIGHT, None)
+        }
         "photogrammetric" => {
             // Image-plane units are pixels (pixel size 1), y up, origin at the image centre.
             let (ox, oy) = (
@@ -102,7 +108,7 @@ fn camera_for(model: &str, brown: &[f64; 9]) -> Result<Camera> {
             Camera::from_name_and_params("photogrammetric", &params, WIDTH, HEIGHT, Some(1.0))
         }
         other => Err(Error::Invalid(format!(
-            "unknown camera model `{other}` for the chessboard preset; expected pinhole, brown or photogrammetric"
+            "unknown camera model `{other}` for the chessboard preset; expected pinhole, brown, photogrammetric or kb4"
         ))),
     }
 }
