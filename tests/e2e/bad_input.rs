@@ -4,6 +4,9 @@
 //! in the case's folder changed: the folder holds the inputs and an older output at every
 //! output path the case names (`out.json`, `out.png`, …), and is compared byte for byte before
 //! and after the run, so a replaced output, a new file or a left-over temporary all fail.
+//! Every message is also checked for the message defects of issue #15: an OS error printed
+//! twice, a temporary file named instead of the destination, an internal name
+//! (`Gauge::FreeDamped`), a number printed with hundreds of digits.
 //!
 //! Table-driven and cheap (every case fails before any long work); the cases run on a few
 //! threads. `BACAL_CATALOGUE_PRINT=1` prints every case's code and message.
@@ -288,6 +291,25 @@ fn run_case(case: &Case) -> Option<String> {
     let mut wrong = Vec::new();
     if stderr.contains("panicked") || code.is_none() {
         wrong.push(format!("panicked or was killed (exit {code:?})"));
+    }
+    // Defects every message must be free of: an OS error printed twice, a temporary file
+    // named instead of the destination, an internal name, a number with hundreds of digits.
+    if stderr.matches("(os error").count() > 1 {
+        wrong.push("an OS error printed twice".into());
+    }
+    if stderr.contains(".tmp") {
+        wrong.push("a temporary file named".into());
+    }
+    if stderr.contains("Gauge::") || stderr.contains("Error::") {
+        wrong.push("an internal name shown".into());
+    }
+    let longest_digits = stderr
+        .split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0);
+    if longest_digits > 24 {
+        wrong.push(format!("a number of {longest_digits} digits"));
     }
     if code != Some(case.code) {
         wrong.push(format!("exit {code:?}, expected {}", case.code));

@@ -73,15 +73,16 @@ impl ReconstructOptions {
         if let Some(s) = self.sigma_px
             && !(s.is_finite() && s > 0.0)
         {
-            return Err(Error::Invalid(format!(
-                "pixel sigma {s} must be finite and > 0"
-            )));
+            return Err(Error::invalid_argument(
+                "sigma_px",
+                format!("{s} must be finite and > 0"),
+            ));
         }
         if !(self.sigma_scale.is_finite() && self.sigma_scale > 0.0) {
-            return Err(Error::Invalid(format!(
-                "pixel sigma scale {} must be finite and > 0",
-                self.sigma_scale
-            )));
+            return Err(Error::invalid_argument(
+                "sigma_scale",
+                format!("{} must be finite and > 0", self.sigma_scale),
+            ));
         }
         Ok(())
     }

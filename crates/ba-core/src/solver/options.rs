@@ -165,9 +165,10 @@ impl SolveOptions {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid(format!(
-                    "{name} must be finite and positive, got {v}"
-                )));
+                return Err(Error::invalid_argument(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ));
             }
         }
         let non_negative = [
@@ -178,25 +179,28 @@ impl SolveOptions {
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::Invalid(format!(
-                    "{name} must be finite and ≥ 0, got {v}"
-                )));
+                return Err(Error::invalid_argument(
+                    name,
+                    format!("must be finite and ≥ 0, got {v}"),
+                ));
             }
         }
         if self.min_trust_region_radius > self.max_trust_region_radius
             || self.initial_trust_region_radius > self.max_trust_region_radius
         {
-            return Err(Error::Invalid(
-                "trust-region radii must satisfy min ≤ initial ≤ max".into(),
+            return Err(Error::invalid_argument(
+                "trust-region radii",
+                "must satisfy min ≤ initial ≤ max",
             ));
         }
         if self.min_lm_diagonal > self.max_lm_diagonal {
-            return Err(Error::Invalid(
-                "min_lm_diagonal exceeds max_lm_diagonal".into(),
+            return Err(Error::invalid_argument(
+                "min_lm_diagonal",
+                "exceeds max_lm_diagonal",
             ));
         }
         if self.pcg_max_iterations == 0 {
-            return Err(Error::Invalid("pcg_max_iterations must be ≥ 1".into()));
+            return Err(Error::invalid_argument("pcg_max_iterations", "must be ≥ 1"));
         }
         Ok(())
     }

@@ -82,9 +82,10 @@ fn invert_information(h: &Matrix3<f64>) -> Result<Matrix3<f64>> {
 }
 
 fn not_projectable(i: usize, point: &Vector3<f64>) -> Error {
-    Error::Invalid(format!(
-        "observation {i}: the point {point:?} cannot be projected (behind the camera?)"
-    ))
+    Error::invalid_argument(
+        format!("observation {i}"),
+        format!("the point {point:?} cannot be projected (behind the camera?)"),
+    )
 }
 
 impl CalibrationCovariance<'_> {
@@ -116,16 +117,18 @@ impl CalibrationCovariance<'_> {
             let ranges = [b.intrinsics.map(|o| (o, n)), b.cam_from_rig.map(|o| (o, 6))];
             for (off, len) in ranges.iter().flatten() {
                 if off.checked_add(*len).is_none_or(|end| end > dim) {
-                    return Err(Error::Invalid(format!(
-                        "observation {i}: calibration block [{off}, {off}+{len}) exceeds dim θ = {dim}"
-                    )));
+                    return Err(Error::invalid_argument(
+                        format!("observation {i}"),
+                        format!("calibration block [{off}, {off}+{len}) exceeds dim θ = {dim}"),
+                    ));
                 }
             }
             if let [Some((a, na)), Some((p, np))] = ranges {
                 if a < p + np && p < a + na {
-                    return Err(Error::Invalid(format!(
-                        "observation {i}: intrinsic block at {a} overlaps pose block at {p}"
-                    )));
+                    return Err(Error::invalid_argument(
+                        format!("observation {i}"),
+                        format!("intrinsic block at {a} overlaps pose block at {p}"),
+                    ));
                 }
             }
         }
@@ -155,9 +158,10 @@ pub fn dpoint_dcalibration<C: TriangulationCamera>(
         ];
         for (o, len) in ranges.into_iter().flatten() {
             let end = o.checked_add(len).ok_or_else(|| {
-                Error::Invalid(format!(
-                    "observation {i}: calibration block offset {o} overflows"
-                ))
+                Error::invalid_argument(
+                    format!("observation {i}"),
+                    format!("calibration block offset {o} overflows"),
+                )
             })?;
             columns.extend(o..end);
         }

@@ -47,15 +47,17 @@ pub fn triangulate_dlt(views: &[NormalizedView]) -> Result<Vector3<f64>> {
     for (i, v) in views.iter().enumerate() {
         let b = v.bearing_cam;
         if !b.iter().all(|x| x.is_finite()) || b.norm() <= f64::MIN_POSITIVE {
-            return Err(Error::Invalid(format!(
-                "view {i}: bearing {b:?} is not a finite non-zero vector"
-            )));
+            return Err(Error::invalid_argument(
+                format!("view {i}"),
+                format!("bearing {b:?} is not a finite non-zero vector"),
+            ));
         }
         let c = v.cam_from_rig.inverse().translation;
         if !c.iter().all(|x| x.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "view {i}: camera centre {c:?} is not finite"
-            )));
+            return Err(Error::invalid_argument(
+                format!("view {i}"),
+                format!("camera centre {c:?} is not finite"),
+            ));
         }
         centres.push(c);
     }

@@ -46,24 +46,31 @@ impl RefineOptions {
     /// Checks every field against the test its documentation states.
     pub fn validate(&self) -> Result<()> {
         if self.max_iterations == 0 {
-            return Err(Error::Invalid("refine: max_iterations must be ≥ 1".into()));
+            return Err(Error::invalid_argument(
+                "refine",
+                "max_iterations must be ≥ 1",
+            ));
         }
         let nonneg = |name: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(Error::Invalid(format!(
-                    "refine: {name} = {v} must be finite and ≥ 0"
-                )))
+                Err(Error::invalid_argument(
+                    "refine",
+                    format!("{name} = {v} must be finite and ≥ 0"),
+                ))
             }
         };
         nonneg("step_tolerance", self.step_tolerance)?;
         nonneg("gradient_tolerance", self.gradient_tolerance)?;
         if !(self.initial_lambda.is_finite() && self.initial_lambda > 0.0) {
-            return Err(Error::Invalid(format!(
-                "refine: initial_lambda = {} must be finite and > 0",
-                self.initial_lambda
-            )));
+            return Err(Error::invalid_argument(
+                "refine",
+                format!(
+                    "initial_lambda = {} must be finite and > 0",
+                    self.initial_lambda
+                ),
+            ));
         }
         Ok(())
     }

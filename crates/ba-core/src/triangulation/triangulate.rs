@@ -58,10 +58,10 @@ impl TriangulationOptions {
     /// Checks every field against the test its documentation states.
     pub fn validate(&self) -> Result<()> {
         if !(self.near_parallel_deg.is_finite() && self.near_parallel_deg >= 0.0) {
-            return Err(Error::Invalid(format!(
-                "near_parallel_deg = {} must be finite and ≥ 0",
-                self.near_parallel_deg
-            )));
+            return Err(Error::invalid_argument(
+                "near_parallel_deg",
+                format!("{} must be finite and ≥ 0", self.near_parallel_deg),
+            ));
         }
         if let Some(r) = &self.refine {
             r.validate()?;
@@ -100,19 +100,21 @@ pub fn observation_rays<C: TriangulationCamera>(
     let mut rays = Vec::with_capacity(observations.len());
     for (i, obs) in observations.iter().enumerate() {
         obs.validate()
-            .map_err(|e| Error::Invalid(format!("observation {i}: {e}")))?;
+            .map_err(|e| e.during(format!("observation {i}")))?;
         let bearing = obs.camera.bearing(&obs.uv_px).ok_or_else(|| {
-            Error::Invalid(format!(
-                "observation {i}: pixel ({}, {}) cannot be unprojected by its camera",
-                obs.uv_px.x, obs.uv_px.y
-            ))
+            Error::invalid_argument(
+                format!("observation {i}"),
+                format!(
+                    "pixel ({}, {}) cannot be unprojected by its camera",
+                    obs.uv_px.x, obs.uv_px.y
+                ),
+            )
         })?;
         let view = NormalizedView {
             cam_from_rig: obs.cam_from_rig,
             bearing_cam: bearing,
         };
-        let ray =
-            Ray::from_view(&view).map_err(|e| Error::Invalid(format!("observation {i}: {e}")))?;
+        let ray = Ray::from_view(&view).map_err(|e| e.during(format!("observation {i}")))?;
         views.push(view);
         rays.push(ray);
     }

@@ -57,9 +57,10 @@ impl MotionPrior {
         let parse = |x: &str| -> Result<f64> {
             match x.parse::<f64>() {
                 Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-                _ => Err(Error::Invalid(format!(
-                    "motion prior: `{x}` is not a standard deviation > 0"
-                ))),
+                _ => Err(Error::invalid_argument(
+                    "motion prior",
+                    format!("`{x}` is not a standard deviation > 0"),
+                )),
             }
         };
         match values.as_slice() {
@@ -74,9 +75,10 @@ impl MotionPrior {
                 sigma_acc: parse(a)?,
                 sigma_angacc: parse(b)?,
             }),
-            _ => Err(Error::Invalid(format!(
-                "motion prior `{s}`: expected SIGMA_ACC[,SIGMA_ANGACC]"
-            ))),
+            _ => Err(Error::invalid_argument(
+                format!("motion prior `{s}`"),
+                "expected SIGMA_ACC[,SIGMA_ANGACC]",
+            )),
         }
     }
 }

@@ -37,7 +37,11 @@ pub struct TimedPose {
 fn check_samples(duration_s: f64, rate: f64) -> Result<(), ba_core::Error> {
     let span = duration_s * rate + 1e-9;
     ba_core::limits::check(
-        format!("samples of {duration_s:.6e} s at {rate:e} Hz"),
+        format!(
+            "samples of {} s at {} Hz",
+            ba_core::error::show_number(duration_s),
+            ba_core::error::show_number(rate)
+        ),
         if span < 1.8e19 {
             span as u64 + 1
         } else {

@@ -8,7 +8,7 @@ fn parse_bytes(bytes: &[u8]) -> Result<LibmvProblem> {
 
 fn error_message(bytes: &[u8]) -> String {
     match parse_bytes(bytes) {
-        Err(Error::Invalid(msg)) => msg,
+        Err(e @ Error::Field { .. }) => e.to_string(),
         other => panic!("expected an error, got {other:?}"),
     }
 }
