@@ -142,7 +142,7 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
         .parse()
         .map_err(|_| format!("`{text}` is not a size (e.g. 4096, 512M, 16G)"))?;
     let bytes = value * (1u64 << shift) as f64;
-    if !(bytes >= 1.0 && bytes < 1.8e19) {
+    if !(1.0..1.8e19).contains(&bytes) {
         return Err(format!("`{text}` is not a size between 1 byte and 16 EiB"));
     }
     Ok(bytes as u64)
