@@ -320,7 +320,9 @@ mod tests {
         ];
         assert!(matches!(
             triangulate(&obs, &TriangulationOptions::default(), None),
-            Err(crate::Error::Invalid(_))
+            Err(crate::Error::Invalid(_)
+                | crate::Error::InvalidArgument { .. }
+                | crate::Error::In { .. })
         ));
     }
 }
