@@ -49,6 +49,19 @@ REPO = Path(__file__).resolve().parent.parent
 
 # Case name -> why its output changed on purpose (the issue and defect it fixes).
 DELIBERATE: dict[str, str] = {
+    **{
+        name: "#15 messages: the internal `Gauge::FreeDamped` no longer shown to users"
+        for name in (
+            "calibrate-error-one-view-mono",
+            "calibrate-error-one-view-mono-auto",
+            "calibrate-error-one-view-stereo",
+            "calibrate-error-one-view-stereo-auto",
+        )
+    },
+    "reconstruct-error-sigma": "#15 messages: a negative flag value reaches the flag's parser "
+    "(was misparsed as an unknown flag `-1`)",
+    "trajectory-error-position-negative": "#15 messages: a negative flag value reaches the "
+    "flag's parser (was misparsed as an unknown flag `-1`)",
     "calibrate-error-one-view-stereo-sim": "#15/#16 exit codes: one view that is usable in "
     "itself but does not determine the intrinsics exits 1 like the mono case (was 2)",
     "undistort-points-all-fail": "#15 no result: when every point fails to undistort, exit 1 "
