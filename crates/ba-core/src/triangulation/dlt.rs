@@ -47,15 +47,17 @@ pub fn triangulate_dlt(views: &[NormalizedView]) -> Result<Vector3<f64>> {
     for (i, v) in views.iter().enumerate() {
         let b = v.bearing_cam;
         if !b.iter().all(|x| x.is_finite()) || b.norm() <= f64::MIN_POSITIVE {
-            return Err(Error::Invalid(format!(
-                "view {i}: bearing {b:?} is not a finite non-zero vector"
-            )));
+            return Err(Error::invalid_argument(
+                format!("view {i}"),
+                format!("bearing {b:?} is not a finite non-zero vector"),
+            ));
         }
         let c = v.cam_from_rig.inverse().translation;
         if !c.iter().all(|x| x.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "view {i}: camera centre {c:?} is not finite"
-            )));
+            return Err(Error::invalid_argument(
+                format!("view {i}"),
+                format!("camera centre {c:?} is not finite"),
+            ));
         }
         centres.push(c);
     }
@@ -170,7 +172,10 @@ mod tests {
         let x = Vector3::new(0.0, 0.0, 4.0);
         let p1 = Pose::identity();
         let v1 = view(p1, &x);
-        assert!(matches!(triangulate_dlt(&[v1]), Err(Error::Invalid(_))));
+        assert!(matches!(
+            triangulate_dlt(&[v1]),
+            Err(Error::Invalid(_) | Error::InvalidArgument { .. } | Error::In { .. })
+        ));
         // Parallel rays from two centres meet at infinity.
         let p2 = Pose::new(p1.rotation, Vector3::new(-1.0, 0.0, 0.0));
         let v2 = NormalizedView {
@@ -187,7 +192,7 @@ mod tests {
         };
         assert!(matches!(
             triangulate_dlt(&[v1, bad]),
-            Err(Error::Invalid(_))
+            Err(Error::Invalid(_) | Error::InvalidArgument { .. } | Error::In { .. })
         ));
     }
 }
