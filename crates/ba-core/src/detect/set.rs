@@ -452,10 +452,12 @@ fn plan(cameras: &[CameraImages]) -> Result<Vec<Job>, DetectError> {
 
 /// The image size of each camera, from the headers; all images of a camera must agree.
 fn camera_sizes(cameras: &[CameraImages], jobs: &[Job]) -> Result<Vec<(u32, u32)>, DetectError> {
-    let sizes: Vec<(u32, u32)> = jobs
-        .par_iter()
-        .map(|j| image_size(&j.path))
-        .collect::<Result<_, _>>()?;
+    // Collected in order, so that the error reported is the first unreadable image's in job
+    // order, the same on every run (a parallel `collect::<Result>` returns whichever failed
+    // first in time).
+    let sizes: Vec<Result<(u32, u32), DetectError>> =
+        jobs.par_iter().map(|j| image_size(&j.path)).collect();
+    let sizes: Vec<(u32, u32)> = sizes.into_iter().collect::<Result<_, _>>()?;
     let mut per_camera: Vec<Option<(u32, u32, &Path)>> = vec![None; cameras.len()];
     for (job, &(w, h)) in jobs.iter().zip(&sizes) {
         match per_camera[job.camera] {
