@@ -69,6 +69,9 @@ DELIBERATE: dict[str, str] = {
     "undistort-points-all-fail": "#15 no result: when every point fails to undistort, exit 1 "
     "and nothing written (was exit 0 and an observations file without points)",
     "calibrate-error-missing-file": "#15 messages: the OS error printed once (was twice)",
+    "calibrate-error-fix-negative-focal": "#15 exit codes: a fixed value the model does not take "
+    "(`--fix left.fx=-500`) is bad input, exit 2 naming the intrinsic (was exit 1 after a "
+    "failed solve)",
     "calibrate-error-output-dir": "#15 outputs committed only on success: a destination in a "
     "missing folder is refused before the work (`--output: … the folder … does not exist`), "
     "the OS error no longer printed twice after the solve",

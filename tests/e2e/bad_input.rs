@@ -105,6 +105,7 @@ const CASES: &[Case] = &[
     Case { name: "calibrate duplicate key", files: &[("obs.json", Src::Edit(CHESS, "\"rows\": 6,", "\"rows\": 6, \"rows\": 7,"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json"], code: 2, msg: "the key \"rows\" appears twice" },
     Case { name: "calibrate bad model", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--model", "fisheye9000", "-o", "{d}/out.json"], code: 2, msg: "fisheye9000" },
     Case { name: "calibrate bad loss", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--loss", "huber:-1", "-o", "{d}/out.json"], code: 2, msg: "--loss" },
+    Case { name: "calibrate fix negative focal", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--fix", "fx=-500", "-o", "{d}/out.json"], code: 2, msg: "the fixed values: intrinsic `fx`" },
     Case { name: "calibrate fix unknown parameter", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--fix", "k9", "-o", "{d}/out.json"], code: 2, msg: "k9" },
     Case { name: "calibrate single view mono", files: &[("obs.json", Src::Gen("one-frame-mono.json"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json", "-q"], code: 1, msg: "rank-deficient problem" },
     Case { name: "calibrate single view stereo", files: &[("obs.json", Src::Gen("one-frame-stereo.json"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json", "-q"], code: 1, msg: "no view determines its intrinsics" },

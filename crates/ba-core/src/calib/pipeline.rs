@@ -594,10 +594,24 @@ impl Run<'_> {
                 info.height,
                 setup.geometry.pixel_size,
             );
+            let mut given = false;
             for &(i, v) in &fixed_values[c] {
                 if let FixValue::Value(x) = v {
                     params[i] = x;
+                    given = true;
                 }
+            }
+            if given {
+                // A value the caller fixed must be one the model takes (bad input, not a
+                // failed solve later).
+                Camera::from_entry_and_params(
+                    setup.family.entry(),
+                    &params,
+                    info.width,
+                    info.height,
+                    setup.geometry.pixel_size,
+                )
+                .map_err(|e| e.during(format!("camera \"{}\": the fixed values", info.name)))?;
             }
             intrinsics.push(params);
         }
