@@ -607,9 +607,9 @@ impl Run<'_> {
                 Camera::from_entry_and_params(
                     setup.family.entry(),
                     &params,
-                    info.width,
-                    info.height,
-                    setup.geometry.pixel_size,
+                    setup.geometry.width,
+                    setup.geometry.height,
+                    Some(setup.geometry.pixel_size),
                 )
                 .map_err(|e| e.during(format!("camera \"{}\": the fixed values", info.name)))?;
             }
