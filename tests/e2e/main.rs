@@ -11,3 +11,4 @@ mod simulate;
 mod trajectory;
 mod undistort;
 mod util;
+mod wide_angle;

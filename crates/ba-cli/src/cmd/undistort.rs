@@ -5,7 +5,15 @@
 //! Without `--alpha`, the new camera is the source camera's own `fx fy cx cy` at the source
 //! size (OpenCV's `undistortPoints(…, P = K)` / `undistort(…, K)`). With `--alpha A`
 //! (0 … 1), it is OpenCV's `getOptimalNewCameraMatrix`: 0 keeps only valid pixels, 1 the whole
-//! field of view; `--size WxH` sets the output size (default: the source size). `--new-camera
+//! field of view; `--size WxH` sets the output size (default: the source size). With
+//! `--balance B` (0 … 1, default 0) and/or `--fov-scale S` (> 0, default 1) it is OpenCV's
+//! `fisheye.estimateNewCameraMatrixForUndistortRectify`, for every model (kb4, double-sphere,
+//! eucm, rational, brown, …): 0 fills the image along its axes, 1 keeps the whole field of view
+//! along them, `S > 1` zooms out. `--projection cylindrical|equirectangular` (images only) draws
+//! the output on a cylinder or a sphere instead, for lenses that see 180° and more (`fx fy cx cy`
+//! then in pixels per radian; chosen with the balance as above). A pinhole output of a lens
+//! whose image border sees 90° or more off the axis is not silently cropped: the command warns
+//! (stderr, `--json` `"warnings"`), and `--balance` refuses it. `--new-camera
 //! FILE` writes the new camera(s) as a `bacal.calibration/1` of `pinhole` cameras with the
 //! source cameras' `rig_from_camera` (undistortion does not rotate the camera), so the
 //! undistorted observations can be reconstructed with it; each camera gets an added
@@ -38,17 +46,17 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use ba_core::camera::CameraModel;
 use ba_core::io::calibration::{self, Calibration};
 use ba_core::io::commit::{Outputs, Slot};
 use ba_core::io::{json as bjson, observations};
 use ba_core::reconstruct::Rig;
+use ba_core::undistort::OutputProjection;
 use ba_core::undistort::observations::{
-    CameraPlan, UndistortOptions, cameras_report, coordinates, failures_value, new_cameras_value,
-    observations_value, plan_camera, undistort_observations,
+    CameraPlan, UndistortOptions, new_cameras_value, observations_value, plan_camera,
+    undistort_observations,
 };
-use ba_core::undistort::{self};
-use serde_json::{Value, json};
+use ba_core::undistort::report;
+use serde_json::Value;
 
 use super::outputs as out;
 
@@ -57,6 +65,17 @@ fn unit_interval(s: &str) -> Result<f64, String> {
         Ok(x) if (0.0..=1.0).contains(&x) => Ok(x),
         _ => Err(format!("`{s}` must be a number in [0, 1]")),
     }
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("`{s}` must be a positive number")),
+    }
+}
+
+fn projection(s: &str) -> Result<OutputProjection, String> {
+    OutputProjection::from_name(s).map_err(|e| e.to_string())
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -90,6 +109,15 @@ pub struct Args {
     /// 0: keep only valid pixels; 1: keep the whole field of view (default: the source's K).
     #[arg(long, value_parser = unit_interval)]
     pub alpha: Option<f64>,
+    /// OpenCV's fisheye balance: 0 fills the image along its axes, 1 keeps the whole view.
+    #[arg(long, value_parser = unit_interval, conflicts_with = "alpha")]
+    pub balance: Option<f64>,
+    /// Divides the focal length of the balanced new camera (> 1 zooms out; default 1).
+    #[arg(long, value_parser = positive, conflicts_with = "alpha")]
+    pub fov_scale: Option<f64>,
+    /// Images: pinhole (default), cylindrical or equirectangular (for lenses ≥ 180°).
+    #[arg(long, value_parser = projection, conflicts_with = "alpha")]
+    pub projection: Option<OutputProjection>,
     /// Size of the undistorted image, WIDTHxHEIGHT (default: the source size).
     #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
@@ -97,7 +125,7 @@ pub struct Args {
     #[arg(long)]
     pub new_camera: Option<PathBuf>,
     /// Points: write normalised coordinates (X/Z, Y/Z) instead of pixels.
-    #[arg(long, conflicts_with_all = ["image", "alpha", "size"])]
+    #[arg(long, conflicts_with_all = ["image", "alpha", "size", "balance", "fov_scale"])]
     pub normalized: bool,
     /// Print a `bacal.undistort-report/1` document on stdout.
     #[arg(long)]
@@ -110,6 +138,9 @@ impl Args {
             alpha: self.alpha,
             size: self.size,
             normalized: self.normalized,
+            balance: self.balance,
+            fov_scale: self.fov_scale,
+            projection: self.projection.unwrap_or_default(),
         }
     }
 }
@@ -196,50 +227,10 @@ fn run_points(
     )?;
     stage_new_cameras(outputs, slots, cal, rig, &u.plans)?;
 
-    let (total, failures, coordinates) = (u.points, &u.failures, coordinates(&options));
-    eprintln!(
-        "bacal undistort: {} of {total} points undistorted ({coordinates}), {} failed",
-        total - failures.len(),
-        failures.len()
-    );
-    for p in &u.plans {
-        let k = p.new.camera.params();
-        let source = p.source(rig);
-        eprintln!(
-            "  camera {}: {} → pinhole fx {:.6} fy {:.6} cx {:.6} cy {:.6} ({}×{})",
-            source.name,
-            source.camera.model_name(),
-            k[0],
-            k[1],
-            k[2],
-            k[3],
-            p.new.width,
-            p.new.height
-        );
+    for line in report::points_summary(rig, &u, &options, &args.output) {
+        eprintln!("{line}");
     }
-    for f in failures.iter().take(20) {
-        eprintln!(
-            "  failed: frame \"{}\" camera {} point {} at ({}, {}): {}",
-            f.frame, f.camera, f.id, f.uv.x, f.uv.y, f.reason
-        );
-    }
-    if failures.len() > 20 {
-        eprintln!(
-            "  … and {} more (see --json or the output's \"undistortion\")",
-            failures.len() - 20
-        );
-    }
-    eprintln!("  wrote {}", args.output.display());
-    Ok(json!({
-        "format": "bacal.undistort-report/1",
-        "mode": "points",
-        "coordinates": coordinates,
-        "cameras": cameras_report(rig, &u.plans),
-        "points": total,
-        "undistorted": total - failures.len(),
-        "failed": failures.len(),
-        "failures": failures_value(failures),
-    }))
+    Ok(report::points_report(rig, &u, &options))
 }
 
 fn run_image(
@@ -250,35 +241,14 @@ fn run_image(
     outputs: &Outputs,
     slots: &Slots,
 ) -> anyhow::Result<Value> {
-    let name = match &args.camera {
-        Some(n) => n.clone(),
-        None if rig.cameras.len() == 1 => rig.cameras[0].name.clone(),
-        None => anyhow::bail!(
-            "{} has cameras {}: choose one with --camera",
-            args.calibration.display(),
-            rig.names().join(", ")
-        ),
-    };
+    let name = report::image_camera(rig, &args.calibration, args.camera.as_deref())?;
     // The error names the file.
     let image = ba_core::detect::load::read_image(path).map_err(ba_core::Error::from)?;
     let size = (image.width(), image.height());
-    let plan = plan_camera(rig, &args.calibration, &name, size, &args.options())
+    let options = args.options();
+    let plan = plan_camera(rig, &args.calibration, &name, size, &options)
         .with_context(|| format!("undistorting {}", path.display()))?;
-    if let Some((w, h)) = args.size {
-        // The map (24 bytes a pixel) and the output image (at most 8).
-        ba_core::limits::check_image("the undistorted image", w, h, 32)
-            .map_err(|e| ba_core::Error::invalid_argument("--size", e.to_string()))?;
-    }
-    let source = plan.source(rig);
-    let map = undistort::undistortion_map(
-        &source.camera,
-        source.width,
-        source.height,
-        &plan.new.camera,
-        plan.new.width,
-        plan.new.height,
-    )?;
-    let out = undistort::remap_image(&image, &map)?;
+    let u = report::undistort_image(rig, plan, &image, &options)?;
     let format = image::ImageFormat::from_path(&args.output).with_context(|| {
         format!(
             "{}: cannot tell the image format from the extension",
@@ -286,35 +256,15 @@ fn run_image(
         )
     })?;
     let mut bytes = std::io::Cursor::new(Vec::new());
-    out.write_to(&mut bytes, format)
+    u.image
+        .write_to(&mut bytes, format)
         .with_context(|| format!("encoding {}", args.output.display()))?;
     out::stage(outputs, slots.output, bytes.get_ref())?;
-    let plans = [plan];
-    stage_new_cameras(outputs, slots, cal, rig, &plans)?;
-    let valid = map.valid_count();
-    let k = plans[0].new.camera.params();
-    eprintln!(
-        "bacal undistort: {} ({}×{}, {}) → {} ({}×{}, pinhole fx {:.6} fy {:.6} cx {:.6} cy {:.6}); {valid} of {} pixels valid",
-        path.display(),
-        image.width(),
-        image.height(),
-        source.camera.model_name(),
-        args.output.display(),
-        plans[0].new.width,
-        plans[0].new.height,
-        k[0],
-        k[1],
-        k[2],
-        k[3],
-        map.source.len()
-    );
-    Ok(json!({
-        "format": "bacal.undistort-report/1",
-        "mode": "image",
-        "cameras": cameras_report(rig, &plans),
-        "valid_pixels": valid,
-        "pixels": map.source.len(),
-    }))
+    stage_new_cameras(outputs, slots, cal, rig, std::slice::from_ref(&u.plan))?;
+    for line in report::image_summary(rig, &u, path, &args.output) {
+        eprintln!("{line}");
+    }
+    Ok(report::image_report(rig, &u))
 }
 
 #[cfg(test)]
@@ -329,5 +279,7 @@ mod tests {
         assert_eq!(unit_interval("0.5"), Ok(0.5));
         assert!(unit_interval("1.5").is_err());
         assert!(unit_interval("nan").is_err());
+        assert_eq!(positive("1.5"), Ok(1.5));
+        assert!(positive("0").is_err() && positive("inf").is_err());
     }
 }

@@ -139,6 +139,25 @@ fn or_list(names: &[&str]) -> String {
     }
 }
 
+/// Every model `--model` takes, from the registry: `pinhole, brown[:k1,k2,k3,p1,p2], …`.
+fn model_choices() -> String {
+    let specs: Vec<String> = Family::all()
+        .iter()
+        .map(|f| {
+            let terms: Vec<&str> = (0..f.num_distortion())
+                .map(|k| f.distortion_name(k))
+                .collect();
+            if terms.is_empty() {
+                f.name().to_string()
+            } else {
+                format!("{}[:{}]", f.name(), terms.join(","))
+            }
+        })
+        .collect();
+    let refs: Vec<&str> = specs.iter().map(String::as_str).collect();
+    or_list(&refs)
+}
+
 /// The calibration part of a model without one (never reached: see [`Family::calibration`]).
 const NO_CALIBRATION: CalibrationEntry = CalibrationEntry {
     terms: &[],
@@ -246,8 +265,8 @@ impl ModelRequest {
         }
         let family = Family::from_name(head).map_err(|_| {
             Error::Invalid(format!(
-                "unknown model `{text}` (expected auto, auto:brown, auto:photogrammetric, pinhole, \
-                 brown[:k1,k2,k3,p1,p2] or photogrammetric[:K1,K2,K3,P1,P2])"
+                "unknown model `{text}` (expected auto, auto:FAMILY or {})",
+                model_choices()
             ))
         })?;
         let Some(tail) = tail else {
@@ -387,6 +406,16 @@ mod tests {
         ] {
             assert!(ModelRequest::parse(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn an_unknown_model_lists_every_model_of_the_registry() {
+        let err = ModelRequest::parse("fisheye").unwrap_err().to_string();
+        for f in Family::all() {
+            assert!(err.contains(f.name()), "{} missing from: {err}", f.name());
+        }
+        assert!(err.contains("kb4[:k1,k2,k3,k4]"), "{err}");
+        assert!(err.contains("brown[:k1,k2,k3,p1,p2]"), "{err}");
     }
 
     #[test]

@@ -21,7 +21,9 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use super::balance::Balance;
 use super::points::normalized;
+use super::projection::OutputProjection;
 use crate::camera::{Camera, CameraModel, Pinhole};
 use crate::{Error, Result};
 
@@ -75,12 +77,19 @@ pub struct NewCamera {
     pub width: u32,
     /// Height of the undistorted image, pixels.
     pub height: u32,
-    /// The `alpha` it was made with (`None`: the source camera's own `fx fy cx cy`).
+    /// The `alpha` it was made with (`None`: the source camera's own `fx fy cx cy`, or
+    /// [`NewCamera::balance`]).
     pub alpha: Option<f64>,
     /// The pixels of the new image that hold only valid (source) pixels: whole-pixel bounds,
     /// inclusive, inside the image (`x0 ≤ x1`, `y0 ≤ y1`), or `None` when no pixel is valid or
     /// (without `alpha`) the field of view is undefined.
     pub valid_roi: Option<PixelRect>,
+    /// The projection of the new image ([`OutputProjection::Pinhole`] but for
+    /// [`super::balance::balanced_new_camera`]); `camera` holds its `fx fy cx cy`.
+    pub projection: OutputProjection,
+    /// The balance and field-of-view scale it was made with
+    /// ([`super::balance::balanced_new_camera`]), else `None`.
+    pub balance: Option<Balance>,
 }
 
 /// The pinhole part `[fx, fy, cx, cy]` of a camera, from its registry entry: its own for
@@ -324,28 +333,39 @@ pub fn optimal_new_camera(
         }
     };
     let pinhole = Pinhole::from_params(&params)?;
-    // The inner rectangle in the new pixels, rounded inwards (up to rounding error) and
-    // clipped to the image; `+ 0.0` turns a `-0.0` into `0.0`.
-    let up = |x: f64| (x - ROUNDING_PX).ceil() + 0.0;
-    let down = |x: f64| (x + ROUNDING_PX).floor() + 0.0;
-    let valid_roi = inner.and_then(|inner| {
-        let (x0, x1) = (
-            up(params[0] * inner.x0 + params[2]).max(0.0),
-            down(params[0] * inner.x1 + params[2]).min(f64::from(new_w) - 1.0),
-        );
-        let (y0, y1) = (
-            up(params[1] * inner.y0 + params[3]).max(0.0),
-            down(params[1] * inner.y1 + params[3]).min(f64::from(new_h) - 1.0),
-        );
-        (x0 <= x1 && y0 <= y1).then_some(PixelRect { x0, y0, x1, y1 })
-    });
+    let valid_roi = inner.and_then(|inner| valid_roi_of(&params, &inner, new_w, new_h));
     Ok(NewCamera {
         camera: pinhole,
         width: new_w,
         height: new_h,
         alpha,
         valid_roi,
+        projection: OutputProjection::Pinhole,
+        balance: None,
     })
+}
+
+/// The inner rectangle `inner` (normalised) in the pixels of the pinhole `params`
+/// (`[fx, fy, cx, cy]`) of a `new_w × new_h` image, rounded inwards (up to rounding error) and
+/// clipped to the image; `None` when empty.
+pub(crate) fn valid_roi_of(
+    params: &[f64; 4],
+    inner: &PixelRect,
+    new_w: u32,
+    new_h: u32,
+) -> Option<PixelRect> {
+    // `+ 0.0` turns a `-0.0` into `0.0`.
+    let up = |x: f64| (x - ROUNDING_PX).ceil() + 0.0;
+    let down = |x: f64| (x + ROUNDING_PX).floor() + 0.0;
+    let (x0, x1) = (
+        up(params[0] * inner.x0 + params[2]).max(0.0),
+        down(params[0] * inner.x1 + params[2]).min(f64::from(new_w) - 1.0),
+    );
+    let (y0, y1) = (
+        up(params[1] * inner.y0 + params[3]).max(0.0),
+        down(params[1] * inner.y1 + params[3]).min(f64::from(new_h) - 1.0),
+    );
+    (x0 <= x1 && y0 <= y1).then_some(PixelRect { x0, y0, x1, y1 })
 }
 
 #[cfg(test)]

@@ -18,6 +18,8 @@ use indexmap::IndexMap;
 use nalgebra::Vector2;
 use serde_json::{Value, json};
 
+use super::balance::{Balance, balanced_new_camera};
+use super::projection::{OutputProjection, crop_warning};
 use super::{NewCamera, PixelRect, optimal_new_camera, pinhole_part, to_pinhole};
 use crate::camera::{CameraModel, Pinhole};
 use crate::io::calibration::{self, CalibratedCamera, Calibration};
@@ -35,6 +37,27 @@ pub struct UndistortOptions {
     pub size: Option<(u32, u32)>,
     /// Normalised coordinates `(X/Z, Y/Z)`: the unit pinhole `fx = fy = 1, cx = cy = 0`.
     pub normalized: bool,
+    /// OpenCV's fisheye `balance` (0 … 1; [`balanced_new_camera`]); with `fov_scale` or a
+    /// projection other than the pinhole it defaults to 0.
+    pub balance: Option<f64>,
+    /// OpenCV's fisheye `fov_scale` (> 0; default 1), see [`balanced_new_camera`].
+    pub fov_scale: Option<f64>,
+    /// The projection of the new image (images only; points are pinhole pixels).
+    pub projection: OutputProjection,
+}
+
+impl UndistortOptions {
+    /// The balance of [`balanced_new_camera`], when the options ask for it (a balance, a
+    /// field-of-view scale or a projection other than the pinhole).
+    pub fn balance(&self) -> Option<Balance> {
+        let wanted = self.balance.is_some()
+            || self.fov_scale.is_some()
+            || self.projection != OutputProjection::Pinhole;
+        wanted.then(|| Balance {
+            balance: self.balance.unwrap_or(0.0),
+            fov_scale: self.fov_scale.unwrap_or(1.0),
+        })
+    }
 }
 
 /// One camera's undistortion: its source in the rig and its new camera.
@@ -42,8 +65,10 @@ pub struct UndistortOptions {
 pub struct CameraPlan {
     /// Index of the source camera in the [`Rig`] (and in its calibration).
     pub rig_index: usize,
-    /// The new pinhole camera.
+    /// The new camera.
     pub new: NewCamera,
+    /// What the new camera cannot show (a pinhole of a lens that sees beyond 90°).
+    pub warnings: Vec<String>,
 }
 
 impl CameraPlan {
@@ -76,6 +101,13 @@ pub fn plan_camera(
             size.0, size.1, source.width, source.height
         )));
     }
+    if options.alpha.is_some() && options.balance().is_some() {
+        return Err(Error::invalid_argument(
+            "--alpha",
+            "choose --alpha (OpenCV's getOptimalNewCameraMatrix) or --balance/--fov-scale/\
+             --projection (its fisheye new camera), not both",
+        ));
+    }
     let new = if options.normalized {
         NewCamera {
             camera: Pinhole::from_params(&[1.0, 1.0, 0.0, 0.0])?,
@@ -83,7 +115,19 @@ pub fn plan_camera(
             height: source.height,
             alpha: None,
             valid_roi: None,
+            projection: OutputProjection::Pinhole,
+            balance: None,
         }
+    } else if let Some(balance) = options.balance() {
+        balanced_new_camera(
+            &source.camera,
+            source.width,
+            source.height,
+            options.projection,
+            balance,
+            options.size,
+        )
+        .map_err(|e| e.during(format!("camera `{name}`")))?
     } else {
         optimal_new_camera(
             &source.camera,
@@ -94,7 +138,15 @@ pub fn plan_camera(
         )
         .map_err(|e| e.during(format!("camera `{name}`")))?
     };
-    Ok(CameraPlan { rig_index: k, new })
+    let warnings = crop_warning(&source.camera, source.width, source.height, new.projection)
+        .map(|w| format!("camera `{name}`: {w}"))
+        .into_iter()
+        .collect();
+    Ok(CameraPlan {
+        rig_index: k,
+        new,
+        warnings,
+    })
 }
 
 /// A point that could not be undistorted.
@@ -137,6 +189,16 @@ pub fn undistort_observations(
     camera: Option<&str>,
     options: &UndistortOptions,
 ) -> Result<UndistortedObservations> {
+    if options.projection != OutputProjection::Pinhole {
+        return Err(Error::invalid_argument(
+            "--projection",
+            format!(
+                "undistorted points are written as pinhole observations; the {} projection is \
+                 for images (crate::undistort::projection::to_output maps single points)",
+                options.projection.name()
+            ),
+        ));
+    }
     let selected: Vec<CameraIdx> = match camera {
         Some(name) => vec![obs.camera_index(name).ok_or_else(|| {
             Error::Invalid(format!(
@@ -306,13 +368,15 @@ pub fn observations_value(
 ) -> Result<Value> {
     let mut value = observations::to_value(&u.observations)?;
     if let Value::Object(m) = &mut value {
-        m.insert(
-            "undistortion".into(),
-            json!({"calibration": calibration,
+        let mut und = json!({"calibration": calibration,
                    "coordinates": coordinates(options),
                    "alpha": options.alpha,
-                   "failures": failures_value(&u.failures)}),
-        );
+                   "failures": failures_value(&u.failures)});
+        if let (Some(b), Value::Object(o)) = (options.balance(), &mut und) {
+            o.insert("balance".into(), json!(b.balance));
+            o.insert("fov_scale".into(), json!(b.fov_scale));
+        }
+        m.insert("undistortion".into(), und);
     }
     Ok(value)
 }
@@ -330,6 +394,19 @@ pub fn coordinates(options: &UndistortOptions) -> &'static str {
 /// the source cameras' `rig_from_camera` (of `cal`), each with an added `"undistortion"` object
 /// `{"source_model", "alpha", "valid_roi"}`.
 pub fn new_cameras_value(cal: &Calibration, rig: &Rig, plans: &[CameraPlan]) -> Result<Value> {
+    if let Some(p) = plans
+        .iter()
+        .find(|p| p.new.projection != OutputProjection::Pinhole)
+    {
+        return Err(Error::invalid_argument(
+            "--new-camera",
+            format!(
+                "the new camera is {} (not a pinhole camera of bacal.calibration/1); its fx fy cx \
+                 cy are in the --json report",
+                p.new.projection.name()
+            ),
+        ));
+    }
     let cameras = plans
         .iter()
         .map(|p| {
@@ -369,12 +446,11 @@ pub fn new_cameras_value(cal: &Calibration, rig: &Rig, plans: &[CameraPlan]) -> 
         for p in plans {
             let source = p.source(rig);
             if let Some(Value::Object(c)) = cams.get_mut(&source.name) {
-                c.insert(
-                    "undistortion".into(),
-                    json!({"source_model": source.camera.model_name(),
+                let mut und = json!({"source_model": source.camera.model_name(),
                            "alpha": p.new.alpha,
-                           "valid_roi": roi_value(&p.new.valid_roi)}),
-                );
+                           "valid_roi": roi_value(&p.new.valid_roi)});
+                add_balance(&mut und, &p.new);
+                c.insert("undistortion".into(), und);
             }
         }
     }
@@ -387,12 +463,24 @@ pub fn cameras_report(rig: &Rig, plans: &[CameraPlan]) -> Value {
     let mut m = serde_json::Map::new();
     for p in plans {
         let k = p.new.camera.params();
-        m.insert(
-            p.source(rig).name.clone(),
-            json!({"fx": k[0], "fy": k[1], "cx": k[2], "cy": k[3],
+        let mut c = json!({"fx": k[0], "fy": k[1], "cx": k[2], "cy": k[3],
                    "width": p.new.width, "height": p.new.height,
-                   "alpha": p.new.alpha, "valid_roi": roi_value(&p.new.valid_roi)}),
-        );
+                   "alpha": p.new.alpha, "valid_roi": roi_value(&p.new.valid_roi)});
+        add_balance(&mut c, &p.new);
+        if let (false, Value::Object(o)) = (p.warnings.is_empty(), &mut c) {
+            o.insert("warnings".into(), json!(p.warnings));
+        }
+        m.insert(p.source(rig).name.clone(), c);
     }
     Value::Object(m)
+}
+
+/// Adds `"projection"`, `"balance"` and `"fov_scale"` to `object` when `new` was made by
+/// [`balanced_new_camera`] (absent otherwise, so the earlier documents are unchanged).
+fn add_balance(object: &mut Value, new: &NewCamera) {
+    if let (Some(b), Value::Object(o)) = (new.balance, object) {
+        o.insert("projection".into(), json!(new.projection.name()));
+        o.insert("balance".into(), json!(b.balance));
+        o.insert("fov_scale".into(), json!(b.fov_scale));
+    }
 }

@@ -127,3 +127,94 @@ fn the_undistorted_corners_are_where_the_new_pinhole_puts_them() {
     assert!(mean.norm() < 0.01, "mean corner offset {mean:?} px");
     assert!(worst < 0.1, "worst corner position error {worst} px");
 }
+
+/// A wide kb4 lens (about 130° across the image diagonal).
+fn wide_kb4() -> Camera {
+    Camera::from_name_and_params(
+        "kb4",
+        &[250.0, 251.0, 321.2, 238.4, -0.015, 0.004, -0.0012, 0.0002],
+        W,
+        H,
+        None,
+    )
+    .unwrap()
+}
+
+/// Points: the pixel of the output camera maps back, through its projection's ray and the
+/// source model, onto the source pixel (1e-9 px), and a true point's pixel is the output
+/// projection of its ray.
+#[test]
+fn undistorted_points_are_the_output_projection_of_their_rays() {
+    use super::projection::{OutputProjection, to_output};
+    use super::{Balance, balanced_new_camera};
+    let cam = wide_kb4();
+    let (board, pose) = scene();
+    for projection in OutputProjection::ALL {
+        let new = balanced_new_camera(&cam, W, H, projection, Balance::default(), None).unwrap();
+        let k = new.camera.params();
+        let mut worst: f64 = 0.0;
+        for r in 0..board.rows {
+            for c in 0..board.cols {
+                let p = pose.transform_point(&board.corner(r, c));
+                let uv = cam.project(&p).unwrap();
+                let got = to_output(&cam, projection, &new.camera, &uv).unwrap();
+                let ab = projection.coordinates(&p).unwrap();
+                let want = Vector2::new(k[0] * ab.x + k[2], k[1] * ab.y + k[3]);
+                worst = worst.max((got - want).norm());
+                let back_ab = Vector2::new((got.x - k[2]) / k[0], (got.y - k[3]) / k[1]);
+                let back = cam.project(&projection.ray(&back_ab).unwrap()).unwrap();
+                worst = worst.max((back - uv).norm());
+            }
+        }
+        assert!(worst < 1e-9, "{projection:?}: {worst:e} px");
+    }
+}
+
+/// Images: the corners of a rendered wide-angle board, undistorted into each output
+/// projection, sit where that projection puts them (mean offset ≤ 0.01 px: no half-pixel
+/// slip; worst ≤ 0.1 px: bilinear resampling of a blurred edge).
+#[test]
+fn an_undistorted_wide_image_lands_where_the_output_projection_says() {
+    use super::projection::{OutputProjection, output_map};
+    use super::{Balance, balanced_new_camera};
+    let cam = wide_kb4();
+    let (board, pose) = scene();
+    let distorted = render_chessboard(&cam, &pose, &board, W, H, 8);
+    for (projection, balance) in [
+        (OutputProjection::Pinhole, 0.5),
+        (OutputProjection::Cylindrical, 1.0),
+        (OutputProjection::Equirectangular, 1.0),
+    ] {
+        let b = Balance {
+            balance,
+            fov_scale: 1.0,
+        };
+        let new = balanced_new_camera(&cam, W, H, projection, b, None).unwrap();
+        let map = output_map(&cam, W, H, &new).unwrap();
+        let out = remap::remap(&distorted, &map, image::Luma([0])).unwrap();
+        let k = new.camera.params();
+        let (mut worst, mut mean, mut n) = (0.0_f64, Vector2::zeros(), 0.0);
+        for r in 0..board.rows {
+            for c in 0..board.cols {
+                let ab = projection
+                    .coordinates(&pose.transform_point(&board.corner(r, c)))
+                    .unwrap();
+                let truth = Vector2::new(k[0] * ab.x + k[2], k[1] * ab.y + k[3]);
+                let found = refine_corner(&out, &(truth + Vector2::new(0.5, 0.5)), 6).unwrap();
+                worst = worst.max((found - truth).norm());
+                mean += found - truth;
+                n += 1.0;
+            }
+        }
+        mean /= n;
+        eprintln!(
+            "{projection:?} (balance {balance}): worst {worst:.4} px, mean offset {:.4} px",
+            mean.norm()
+        );
+        assert!(
+            mean.norm() < 0.01,
+            "{projection:?}: mean offset {mean:?} px"
+        );
+        assert!(worst < 0.1, "{projection:?}: worst {worst} px");
+    }
+}
