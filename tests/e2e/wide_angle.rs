@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use ba_core::camera::{Camera, CameraModel};
+use ba_core::camera::Camera;
 use ba_core::geometry::Pose;
 use ba_core::undistort::OutputProjection;
 use ba_core::undistort::render::{Board, refine_corner, render_chessboard};
@@ -287,9 +287,13 @@ fn a_lens_beyond_180_degrees_is_not_cropped_silently() {
         "{}",
         stderr(&out)
     );
+    // The cylinder cannot hold the top and bottom of this lens (they look over its poles).
+    let out = undistort(&["--projection", "cylindrical"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("over the pole"), "{}", stderr(&out));
     let out = undistort(&[
         "--projection",
-        "cylindrical",
+        "equirectangular",
         "--new-camera",
         s(&d.join("n.json")),
     ]);
@@ -404,14 +408,23 @@ fn opencv_reads_the_yaml_of_kb4_and_rational_cameras_as_its_own() {
     let left = fixture("opencv-stereo/left.json");
     let cases = [
         (scene.join("observations.json"), "kb4", true, [3, 3], [4, 1]),
-        (left.clone(), "rational", false, [3, 3], [1, 8]),
-        (left, "rational-prism", false, [3, 3], [1, 12]),
+        // k4 … k6 and s1 … s4 held at 0: with them free `calibrate` reports this set rank
+        // deficient on main (their order in D is checked by camera::rational's OpenCV fixture).
+        (
+            left.clone(),
+            "rational:k1,k2,k3,p1,p2",
+            false,
+            [3, 3],
+            [1, 8],
+        ),
+        (left, "rational-prism:k1,k2,p1,p2", false, [3, 3], [1, 12]),
     ];
     let points = probe_points();
     for (obs, model, fisheye, k_shape, d_shape) in cases {
+        let family = model.split(':').next().unwrap();
         let (cal_p, yaml) = (
-            d.join(format!("{model}.json")),
-            d.join(format!("{model}.yaml")),
+            d.join(format!("{family}.json")),
+            d.join(format!("{family}.yaml")),
         );
         let out = run(&[
             "calibrate",
@@ -434,17 +447,19 @@ fn opencv_reads_the_yaml_of_kb4_and_rational_cameras_as_its_own() {
             .unwrap()
             .clone();
         let camera = calibrated_camera(&cal, &name);
-        assert_eq!(camera.model_name(), model);
+        assert_eq!(camera.model_name(), family);
         let got = opencv_projects(&yaml, fisheye, &points);
         assert_eq!(got["K"], json!(k_shape), "{model}");
         assert_eq!(got["D"], json!(d_shape), "{model}");
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut compared) = (0.0_f64, 0);
         for (p, uv) in points.iter().zip(got["uv"].as_array().unwrap()) {
             let Some(want) = camera.project(p) else {
                 continue;
             };
             worst = worst.max((want - Vector2::new(num(&uv[0]), num(&uv[1]))).norm());
+            compared += 1;
         }
+        assert!(compared >= 40, "{model}: only {compared} points imaged");
         eprintln!("{model}: OpenCV's projections through the YAML vs bacal's: {worst:.2e} px");
         assert!(worst < 1e-9, "{model}: {worst} px");
     }
