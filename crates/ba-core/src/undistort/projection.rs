@@ -67,14 +67,14 @@ impl OutputProjection {
     pub fn coordinates(self, d: &Vector3<f64>) -> Option<Vector2<f64>> {
         let out = match self {
             OutputProjection::Pinhole => {
-                if !(d.z > 0.0) {
+                if d.z.is_nan() || d.z <= 0.0 {
                     return None;
                 }
                 Vector2::new(d.x / d.z, d.y / d.z)
             }
             OutputProjection::Cylindrical | OutputProjection::Equirectangular => {
                 let rho = d.x.hypot(d.z);
-                if !(rho > 0.0) {
+                if rho.is_nan() || rho <= 0.0 {
                     return None;
                 }
                 let b = if self == OutputProjection::Cylindrical {
