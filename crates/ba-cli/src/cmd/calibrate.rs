@@ -144,7 +144,13 @@ fn options(args: &Args) -> anyhow::Result<CalibrateOptions> {
         threads: args.threads,
         ..CalibrateOptions::default()
     };
-    options.validate()?;
+    // An out-of-range option is named by its field (`significance`): name the flag.
+    options.validate().map_err(|e| match e {
+        Error::InvalidArgument { name, msg } => {
+            Error::invalid_argument(format!("--{}", name.replace('_', "-")), msg)
+        }
+        other => other,
+    })?;
     Ok(options)
 }
 

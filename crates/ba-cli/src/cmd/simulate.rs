@@ -9,13 +9,18 @@
 //! - with `--images DIR` (chessboard preset): one PNG per view, `DIR/CAMERA_FRAME.png`,
 //!   rendered by `ba_core::sim::render`, each view's `image` field in `observations.json`
 //!   naming it (use `--noise-px 0` for the exact corner positions as observations).
+//!
+//! The scenes, the budget check, the lenses of every camera model (`--model`, `--fov`), the
+//! `--distortion added` variant and the files are `ba_core::sim`'s; this module parses the
+//! flags, calls it, commits the files and prints.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use ba_core::io::commit::Outputs;
 use ba_core::sim::{
-    self, ChessboardOptions, Preset, RigKind, SfmOptions, SimOptions, VehicleOptions,
+    self, ChessboardOptions, DistortionApplied, Preset, RigKind, SfmOptions, SimOptions,
+    VehicleOptions,
 };
 
 use super::outputs as out;
@@ -42,27 +47,29 @@ pub enum RigArg {
     Stereo,
 }
 
-/// Camera models for the chessboard preset.
+/// How a photogrammetric camera's correction Δ enters the observations.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum ModelArg {
-    /// fx fy cx cy.
-    Pinhole,
-    /// OpenCV's 5-coefficient model.
-    Brown,
-    /// Seed 001's collinearity model with correction terms.
-    Photogrammetric,
-    /// Kannala–Brandt fisheye (OpenCV's cv::fisheye).
-    Kb4,
+pub enum DistortionArg {
+    /// As the camera model defines it: x̄ + Δ(x̄) = x̄ᵢ (Δ at the measured point).
+    Model,
+    /// Δ at the ideal point, added: x̄ = x̄ᵢ + Δ(x̄ᵢ), the opposite sign to first order; how
+    /// seed 001 §6.2 made its image points (its DLT figures are reproduced this way,
+    /// docs/calibration.md). Photogrammetric cameras only.
+    Added,
 }
 
-impl ModelArg {
-    fn name(self) -> &'static str {
-        match self {
-            ModelArg::Pinhole => "pinhole",
-            ModelArg::Brown => "brown",
-            ModelArg::Photogrammetric => "photogrammetric",
-            ModelArg::Kb4 => "kb4",
-        }
+/// The models `--model` accepts: every model of the camera-model registry that can be
+/// calibrated.
+fn model_parser() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(sim::chessboard_models())
+}
+
+fn field_of_view(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if x.is_finite() && x > 0.0 && x < 360.0 {
+        Ok(x)
+    } else {
+        Err(format!("`{s}` must be a number of degrees in (0, 360)"))
     }
 }
 
@@ -111,9 +118,20 @@ pub struct Args {
     /// chessboard: corner spacing in mm.
     #[arg(long, default_value = "30", value_parser = positive)]
     pub spacing: f64,
-    /// chessboard: camera model.
-    #[arg(long, value_enum, default_value = "brown")]
-    pub model: ModelArg,
+    /// chessboard: camera model, any of the camera-model registry that can be calibrated
+    /// (built through its registry entry; the lenses are listed in `ba_core::sim`'s chessboard
+    /// preset). `kb4`, `double-sphere` and `eucm` see beyond 90° off the axis: with `--fov`.
+    #[arg(long, default_value = "brown", value_parser = model_parser())]
+    pub model: String,
+    /// chessboard: horizontal field of view in degrees: the focal lengths are scaled so that
+    /// the image width spans it, and the boards are spread over the whole field (e.g. a 190°
+    /// fisheye: `--model kb4 --fov 190`). Default: fx 1000 px and boards in the central field.
+    #[arg(long, value_name = "DEGREES", value_parser = field_of_view)]
+    pub fov: Option<f64>,
+    /// photogrammetric cameras (thesis-two-plane, chessboard --model photogrammetric): how the
+    /// correction Δ enters the observations.
+    #[arg(long, value_enum, default_value = "model")]
+    pub distortion: DistortionArg,
     /// chessboard: one camera or a stereo rig.
     #[arg(long, value_enum, default_value = "mono")]
     pub rig: RigArg,
@@ -162,11 +180,12 @@ impl Args {
                 rows: self.board_rows,
                 cols: self.board_cols,
                 spacing: self.spacing,
-                model: self.model.name().to_string(),
+                model: self.model.clone(),
                 rig: match self.rig {
                     RigArg::Mono => RigKind::Mono,
                     RigArg::Stereo => RigKind::Stereo,
                 },
+                fov_deg: self.fov,
             }),
             PresetArg::Sfm => Preset::Sfm(SfmOptions {
                 cameras: self.cameras as usize,
@@ -190,86 +209,54 @@ impl Args {
     }
 }
 
-/// Bytes one simulated observation claims (the scene, its JSON text), one sfm camera, and one
-/// rendered chessboard view (a 1280×960 image as `f32` and as 8-bit PNG data), for the checks
-/// against the memory budget ([`ba_core::limits`]).
-const OBSERVATION_BYTES: u64 = 512;
-const CAMERA_BYTES: u64 = 4096;
-const RENDERED_VIEW_BYTES: u64 = 1280 * 960 * 6;
+/// The flag of a library option of the presets (`views`, `rows/cols`, `fov_deg`, …).
+fn flag(option: &str) -> String {
+    match option {
+        "rows/cols" => "--board-rows/--board-cols".to_owned(),
+        "fov_deg" => "--fov".to_owned(),
+        o => format!("--{}", o.replace('_', "-")),
+    }
+}
 
-impl Args {
-    /// Checks the counts of the preset against the memory budget, naming the flag at fault.
-    fn check_budget(&self) -> Result<(), ba_core::Error> {
-        use ba_core::limits::check;
-        let over = |flag: &str, e: ba_core::limits::Exceeded| {
-            ba_core::Error::invalid_argument(flag, e.to_string())
-        };
-        match self.preset {
-            PresetArg::ThesisTwoPlane => Ok(()),
-            PresetArg::Chessboard => {
-                let corners = u64::from(self.board_rows) * u64::from(self.board_cols);
-                let views = u64::from(self.views) * 2;
-                check("board corners", corners, OBSERVATION_BYTES)
-                    .map_err(|e| over("--board-rows/--board-cols", e))?;
-                check(
-                    "simulated observations (views × corners × cameras)",
-                    views.saturating_mul(corners),
-                    OBSERVATION_BYTES,
-                )
-                .map_err(|e| over("--views", e))?;
-                if self.images.is_some() {
-                    check("rendered views", views, RENDERED_VIEW_BYTES)
-                        .map_err(|e| over("--views", e))?;
-                }
-                Ok(())
-            }
-            PresetArg::Sfm => {
-                let points = u64::from(self.points.unwrap_or(8000));
-                check("cameras", u64::from(self.cameras), CAMERA_BYTES)
-                    .map_err(|e| over("--cameras", e))?;
-                check(
-                    "simulated observations (points × max-views)",
-                    points.saturating_mul(u64::from(self.max_views.min(self.cameras))),
-                    OBSERVATION_BYTES,
-                )
-                .map_err(|e| over("--points", e))
-            }
-            PresetArg::Vehicle => {
-                let points = u64::from(self.points.unwrap_or(600));
-                check("points", points, OBSERVATION_BYTES).map_err(|e| over("--points", e))?;
-                check(
-                    "simulated observations (frames × points)",
-                    u64::from(self.frames).saturating_mul(points),
-                    OBSERVATION_BYTES,
-                )
-                .map_err(|e| over("--frames", e))
-            }
+/// A library error with the option it names ([`ba_core::Error::InvalidArgument`]) spelt as
+/// the flag.
+fn with_flag(e: ba_core::Error) -> ba_core::Error {
+    match e {
+        ba_core::Error::InvalidArgument { name, msg } => {
+            ba_core::Error::invalid_argument(flag(&name), msg)
         }
+        other => other,
     }
 }
 
 /// Runs `bacal simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    args.check_budget()?;
     let preset = args.preset();
+    sim::check_budget(&preset, args.images.is_some()).map_err(with_flag)?;
     let options = SimOptions {
         noise_px: args.noise_px,
         seed: args.seed,
     };
-    let scene = sim::generate(&preset, &options)
-        .with_context(|| format!("simulating preset `{}`", preset.name()))?;
+    let what = || format!("simulating preset `{}`", preset.name());
+    let mut scene = sim::generate(&preset, &options)
+        .map_err(with_flag)
+        .with_context(what)?;
+    let how = match args.distortion {
+        DistortionArg::Model => DistortionApplied::Model,
+        DistortionArg::Added => DistortionApplied::Added,
+    };
+    sim::distortion::apply(&mut scene, how)
+        .map_err(with_flag)
+        .with_context(what)?;
     let images = match &args.images {
         Some(_) => {
-            let photometric = ba_core::sim::render::Photometric {
+            let photometric = sim::render::Photometric {
                 blur_sigma_px: args.image_blur,
                 noise_grey: args.image_noise,
                 seed: args.seed,
                 ..Default::default()
             };
-            Some(
-                ba_core::sim::render::render_scene_views(&scene, &photometric, 4)
-                    .context("--images")?,
-            )
+            Some(sim::render::render_scene_views(&scene, &photometric, 4).context("--images")?)
         }
         None => None,
     };
@@ -286,7 +273,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )?);
     }
     if let (Some(dir), Some(images)) = (&args.images, images) {
-        let observations = stage_images(&scene, &images, dir, &args.out, &mut outputs)?;
+        let (observations, pngs) = sim::write::image_files(&scene, &images, dir, &args.out)?;
+        for (path, png) in pngs {
+            let slot = out::declare_creating_dirs(&mut outputs, "--images", &path)?;
+            out::stage(&outputs, slot, &png)?;
+        }
         if let Some(entry) = files.iter_mut().find(|(n, _)| *n == "observations.json") {
             entry.1 = ba_core::io::observations::to_string(&observations)?.into_bytes();
         }
@@ -308,35 +299,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("  wrote {}", path.display());
     }
     Ok(())
-}
-
-/// Stages the rendered views as PNGs in `dir` and returns the observations with each view's
-/// `image` field (relative to `out` when `dir` is inside it, else absolute).
-fn stage_images(
-    scene: &sim::Scene,
-    images: &[Vec<image::GrayImage>],
-    dir: &std::path::Path,
-    out: &std::path::Path,
-    outputs: &mut Outputs,
-) -> anyhow::Result<ba_core::io::observations::Observations> {
-    let mut observations = sim::write::to_observations(scene);
-    for ((frame, sim_frame), row) in observations
-        .frames
-        .iter_mut()
-        .zip(&scene.frames)
-        .zip(images)
-    {
-        for ((view, sim_view), img) in frame.views.iter_mut().zip(&sim_frame.views).zip(row) {
-            let camera = &scene.cameras[sim_view.camera].name;
-            let path = dir.join(format!("{camera}_{}.png", sim_frame.id));
-            let mut png = Vec::new();
-            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .with_context(|| format!("encoding {}", path.display()))?;
-            let slot = out::declare_creating_dirs(outputs, "--images", &path)?;
-            out::stage(outputs, slot, &png)?;
-            let shown = path.strip_prefix(out).unwrap_or(&path);
-            view.image = Some(shown.to_string_lossy().into_owned());
-        }
-    }
-    Ok(observations)
 }

@@ -15,6 +15,7 @@ use super::quality::{ObservationResidual, Quality, assess, baseline_and_rotation
 use super::rig::place_cameras;
 use super::select::{SelectionOptions, SelectionStep, select};
 use crate::camera::{Camera, ImageGeometry};
+use crate::error::show_number;
 use crate::geometry::Pose;
 use crate::io::observations::Observations;
 use crate::solver::{Loss, LossKind, PhaseTimes, SolveOptions, SolveReport, Termination};
@@ -70,52 +71,75 @@ impl Default for CalibrateOptions {
 }
 
 impl CalibrateOptions {
-    /// Checks every field's range.
+    /// Checks every field's range. An out-of-range field is an [`Error::InvalidArgument`]
+    /// named by the field (`significance`, `correlation_warning`, …), so that a caller can
+    /// name its own flag for it.
     pub fn validate(&self) -> Result<()> {
-        let in_unit = |name: &str, v: f64, closed: bool| {
+        let in_unit = |field: &str, what: &str, v: f64, closed: bool| {
             let ok = v.is_finite() && v > 0.0 && (v < 1.0 || (closed && v <= 1.0));
             if ok {
                 Ok(())
             } else {
-                Err(Error::Invalid(format!(
-                    "{name} must lie in (0, 1{}, got {v}",
-                    if closed { "]" } else { ")" }
-                )))
+                Err(Error::invalid_argument(
+                    field,
+                    format!(
+                        "{what} must lie in (0, 1{}, got {}",
+                        if closed { "]" } else { ")" },
+                        show_number(v)
+                    ),
+                ))
             }
         };
         in_unit(
+            "correlation_warning",
             "the correlation warning threshold",
             self.correlation_warning,
             true,
         )?;
         in_unit(
+            "redundant_correlation",
             "the redundancy correlation",
             self.redundant_correlation,
             true,
         )?;
-        in_unit("the significance level", self.significance, false)?;
-        for (name, v) in [
+        in_unit(
+            "significance",
+            "the significance level",
+            self.significance,
+            false,
+        )?;
+        for (field, what, v) in [
             (
+                "condition_warning",
                 "the condition-number warning threshold",
                 self.condition_warning,
             ),
-            ("the outlier view factor", self.outlier_view_factor),
+            (
+                "outlier_view_factor",
+                "the outlier view factor",
+                self.outlier_view_factor,
+            ),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid(format!(
-                    "{name} must be finite and positive, got {v}"
-                )));
+                return Err(Error::invalid_argument(
+                    field,
+                    format!("{what} must be finite and positive, got {}", show_number(v)),
+                ));
             }
         }
         if let Some(s) = self.pixel_size
             && !(s.is_finite() && s > 0.0)
         {
-            return Err(Error::Invalid(format!(
-                "the pixel size must be finite and positive, got {s}"
-            )));
+            return Err(Error::invalid_argument(
+                "pixel_size",
+                format!(
+                    "the pixel size must be finite and positive, got {}",
+                    show_number(s)
+                ),
+            ));
         }
         if self.max_iterations == 0 {
-            return Err(Error::Invalid("max_iterations must be ≥ 1".into()));
+            return Err(Error::invalid_argument("max_iterations", "must be ≥ 1"));
         }
         Ok(())
     }

@@ -152,6 +152,41 @@ pub fn estimate(points3: &[Vector3<f64>], pixels: &[Vector2<f64>]) -> Result<Dlt
     })
 }
 
+/// The seed's own estimate (eq. 4.2.5): `L12 = 1` fixed and `L1 … L11` by linear least
+/// squares on the coordinates as given (no normalisation), then oriented like [`estimate`].
+///
+/// On exact projective data both agree. On data that are not projective (image points with
+/// distortion) they minimise different algebraic errors and differ: on seed 001 §6.2's
+/// simulation by 0.03 in `Z_L` (see `docs/calibration.md`), where this one reproduces the
+/// seed's figures. It breaks down when the object-space origin lies in the camera's principal
+/// plane; prefer [`estimate`] otherwise. Errors as [`estimate`], whose checks run first.
+pub fn estimate_seed(points3: &[Vector3<f64>], pixels: &[Vector2<f64>]) -> Result<Dlt> {
+    estimate(points3, pixels)?;
+    let n = points3.len();
+    let mut a = DMatrix::zeros(2 * n, 11);
+    let mut b = nalgebra::DVector::zeros(2 * n);
+    for (i, (xw, xi)) in points3.iter().zip(pixels).enumerate() {
+        let h = xw.push(1.0);
+        for j in 0..4 {
+            a[(2 * i, j)] = h[j];
+            a[(2 * i + 1, 4 + j)] = h[j];
+        }
+        for j in 0..3 {
+            a[(2 * i, 8 + j)] = -xi.x * xw[j];
+            a[(2 * i + 1, 8 + j)] = -xi.y * xw[j];
+        }
+        b[2 * i] = xi.x;
+        b[2 * i + 1] = xi.y;
+    }
+    let l = a
+        .svd(true, true)
+        .solve(&b, 0.0)
+        .map_err(|e| crate::Error::Numerical(format!("DLT (L12 = 1): {e}")))?;
+    let mut row_major = l.as_slice().to_vec();
+    row_major.push(1.0);
+    Dlt::from_projection(&Matrix3x4::from_row_slice(&row_major), points3)
+}
+
 /// Scales `p` so that `‖P₃,₁..₃‖ = 1` and the points have positive `w`; errors if the points
 /// straddle the principal plane.
 pub(crate) fn orient(p: &Matrix3x4<f64>, points3: &[Vector3<f64>]) -> Result<Matrix3x4<f64>> {

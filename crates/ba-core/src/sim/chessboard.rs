@@ -12,6 +12,21 @@
 //! k1 −0.25, k2 0.08, k3 0, p1 0.0008, p2 −0.0005; with `--rig stereo` a `right` camera
 //! 120 units to the right (rig_from_camera translation (120, 0, 0)), turned 2° towards the left
 //! camera's axis and rolled 0.5°, with its own intrinsics.
+//!
+//! Any model of the camera-model registry that can be calibrated can be simulated
+//! ([`chessboard_models`]): the camera is built through its registry entry from the pinhole
+//! part above and the lens of [`lens`] (e.g. `kb4`: k1 0.02, k2 −0.01, k3 0.003, k4 −0.0005).
+//!
+//! With a field of view ([`ChessboardOptions::fov_deg`], `--fov`) the focal lengths are scaled
+//! so that the image width spans that angle (a 190° fisheye: `--model kb4 --fov 190`, fx ≈ 390),
+//! and the boards are spread over the whole field instead of the central one:
+//! ```text
+//! f₀ = the scaled fx,  d₀ = f₀ · board width / (W/2)   (the board spans half the image on axis)
+//! direction  α ∈ [0, fov/2) off the axis (uniform), azimuth β ∈ [0, 2π)
+//! centre     depth · (sin α cos β, sin α sin β, cos α),  depth ∈ [0.55, 1.25]·d₀
+//! rotation   R(ẑ → direction) · roll(±180°) · tilt(≤ 45°)     (the board faces the camera)
+//! ```
+//! so that boards reach beyond 90° off the axis where the lens sees there.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
@@ -21,6 +36,8 @@ use super::{
     uniform,
 };
 use crate::camera::Camera;
+use crate::camera::registry::{self, ModelConstants, ModelEntry};
+use crate::error::show_number;
 use crate::geometry::pose::Pose;
 use crate::{Error, Result};
 
@@ -44,10 +61,15 @@ pub struct ChessboardOptions {
     pub cols: u32,
     /// Corner spacing (mm).
     pub spacing: f64,
-    /// Camera model: `pinhole`, `brown` or `photogrammetric`.
+    /// Camera model: a registry name of [`chessboard_models`] (`pinhole`, `brown`,
+    /// `photogrammetric`, `kb4`, `double-sphere`, `eucm`, `rational`, …).
     pub model: String,
     /// One camera or a stereo rig.
     pub rig: RigKind,
+    /// Horizontal field of view in degrees, in (0, 360): the focal lengths are scaled to it
+    /// and the boards spread over the field (see the [module documentation](self)). `None`:
+    /// the default lens (fx 1000) and placement.
+    pub fov_deg: Option<f64>,
 }
 
 impl Default for ChessboardOptions {
@@ -59,6 +81,7 @@ impl Default for ChessboardOptions {
             spacing: 30.0,
             model: "brown".into(),
             rig: RigKind::Mono,
+            fov_deg: None,
         }
     }
 }
@@ -68,49 +91,186 @@ const HEIGHT: u32 = 960;
 const MARGIN_PX: f64 = 10.0;
 const MAX_DRAWS_PER_VIEW: usize = 10_000;
 
-/// `[fx, fy, cx, cy, k1, k2, k3, p1, p2]` of the left and right cameras.
-const BROWN_TRUTH: [[f64; 9]; 2] = [
-    [
-        1000.0, 1002.0, 641.3, 478.2, -0.25, 0.08, 0.0, 0.0008, -0.0005,
-    ],
-    [
-        990.0, 991.5, 636.4, 483.9, -0.22, 0.06, 0.0, -0.0004, 0.0006,
-    ],
+/// `[fx, fy, cx, cy]` (pixels) of the left and right cameras.
+const PINHOLE_TRUTH: [[f64; 4]; 2] = [[1000.0, 1002.0, 641.3, 478.2], [990.0, 991.5, 636.4, 483.9]];
+
+/// One distortion term of a lens: `(parameter name, value, degree)`. The value is for a unit
+/// focal length and is divided by `f^degree`, `f` the principal distance in the model's own
+/// units (`degree` 0 for models with normalised distortion; photogrammetric's terms act on
+/// plane coordinates: `K1` has degree 2, `P1` and `P2` degree 1).
+type Term = (&'static str, f64, i32);
+
+/// The lens each model gets, for the left and the right camera, by registry model name and
+/// parameter name. A model of the registry that is not listed here is simulated with its
+/// distortion terms at 0 (its start from a pinhole `K`, [`registry::CalibrationEntry::from_pinhole`]).
+const LENSES: &[(&str, [&[Term]; 2])] = &[
+    (
+        "brown",
+        [
+            &[
+                ("k1", -0.25, 0),
+                ("k2", 0.08, 0),
+                ("p1", 0.0008, 0),
+                ("p2", -0.0005, 0),
+            ],
+            &[
+                ("k1", -0.22, 0),
+                ("k2", 0.06, 0),
+                ("p1", -0.0004, 0),
+                ("p2", 0.0006, 0),
+            ],
+        ],
+    ),
+    ("kb4", [KB4; 2]),
+    ("photogrammetric", [PHOTOGRAMMETRIC; 2]),
+    ("double-sphere", [&[("xi", -0.2, 0), ("alpha", 0.6, 0)]; 2]),
+    ("eucm", [&[("alpha", 0.6, 0), ("beta", 1.1, 0)]; 2]),
+    ("rational", [RATIONAL; 2]),
+    ("rational-prism", [RATIONAL_PRISM; 2]),
+];
+const KB4: &[Term] = &[
+    ("k1", 0.02, 0),
+    ("k2", -0.01, 0),
+    ("k3", 0.003, 0),
+    ("k4", -0.0005, 0),
+];
+const PHOTOGRAMMETRIC: &[Term] = &[("K1", 0.2, 2), ("P1", 0.0005, 1), ("P2", -0.0003, 1)];
+const RATIONAL: &[Term] = &[
+    ("k1", -0.25, 0),
+    ("k2", 0.08, 0),
+    ("k4", 0.05, 0),
+    ("p1", 0.0008, 0),
+    ("p2", -0.0005, 0),
+];
+const RATIONAL_PRISM: &[Term] = &[
+    ("k1", -0.25, 0),
+    ("k2", 0.08, 0),
+    ("k4", 0.05, 0),
+    ("p1", 0.0008, 0),
+    ("p2", -0.0005, 0),
+    ("s1", 0.001, 0),
+    ("s3", -0.0005, 0),
 ];
 
-fn camera_for(model: &str, brown: &[f64; 9]) -> Result<Camera> {
-    match model {
-        "brown" => Camera::from_name_and_params("brown", brown, WIDTH, HEIGHT, None),
-        "pinhole" => Camera::from_name_and_params("pinhole", &brown[..4], WIDTH, HEIGHT, None),
-        "kb4" => {
-            // A Kannala–Brandt lens with the preset's focal lengths and principal point.
-            let mut p = brown[..4].to_vec();
-            p.extend([0.02, -0.01, 0.003, -0.0005]);
-            Camera::from_name_and_params("kb4", &p, WIDTH, HEIGHT, None)
-        }
-        "photogrammetric" => {
-            // Image-plane units are pixels (pixel size 1), y up, origin at the image centre.
-            let (ox, oy) = (
-                (f64::from(WIDTH) - 1.0) / 2.0,
-                (f64::from(HEIGHT) - 1.0) / 2.0,
-            );
-            let f = brown[0];
-            let params = [
-                brown[2] - ox,
-                oy - brown[3],
-                f,
-                0.2 / (f * f),
-                0.0,
-                0.0,
-                0.0005 / f,
-                -0.0003 / f,
-            ];
-            Camera::from_name_and_params("photogrammetric", &params, WIDTH, HEIGHT, Some(1.0))
-        }
-        other => Err(Error::Invalid(format!(
-            "unknown camera model `{other}` for the chessboard preset; expected pinhole, brown, photogrammetric or kb4"
-        ))),
+/// The camera of model `model` (a registry name) on side `side` (0 left, 1 right), built
+/// through the camera-model registry: the start from the pinhole `K` of [`PINHOLE_TRUTH`]
+/// (one focal length, `fx`, for models with one), then the terms of [`LENSES`]. With
+/// `fov_deg` the focal lengths are scaled so that a ray `fov_deg / 2` off the axis, in the
+/// horizontal plane, lands `(W − 1)/2` pixels from the principal point: the horizontal field
+/// of view is `fov_deg` (see [`ChessboardOptions::fov_deg`]).
+pub fn lens(model: &str, side: usize, fov_deg: Option<f64>) -> Result<Camera> {
+    let entry = registry::lookup(model)?;
+    let truth = PINHOLE_TRUTH.get(side).ok_or_else(|| {
+        Error::invalid_argument(
+            "side",
+            format!("the preset has cameras 0 and 1, not {side}"),
+        )
+    })?;
+    let camera = lens_at(entry, truth, side)?;
+    let Some(fov) = fov_deg else {
+        return Ok(camera);
+    };
+    if !(fov.is_finite() && fov > 0.0 && fov < 360.0) {
+        return Err(Error::invalid_argument(
+            "fov_deg",
+            format!(
+                "the field of view must lie in (0°, 360°), got {}°",
+                show_number(fov)
+            ),
+        ));
     }
+    // Every model's image radius is proportional to its focal lengths at a fixed ray (the
+    // distortion acts on normalised coordinates, photogrammetric's scaled with `f` above).
+    let half = (fov / 2.0).to_radians();
+    let ray = Vector3::new(half.sin(), 0.0, half.cos());
+    let offset = |c: &Camera| {
+        let pinhole = pinhole_part(c)?;
+        c.project(&ray)
+            .map(|uv| uv.x - pinhole[2])
+            .filter(|du| du.is_finite() && *du > 0.0)
+    };
+    let du = offset(&camera).ok_or_else(|| {
+        Error::invalid_argument(
+            "fov_deg",
+            format!(
+                "the `{model}` model cannot image a ray {}° off the axis: choose a smaller \
+                 field of view or a wide-angle model ({})",
+                show_number(fov / 2.0),
+                wide_angle_models()
+            ),
+        )
+    })?;
+    let scale = 0.5 * (f64::from(WIDTH) - 1.0) / du;
+    let scaled = [truth[0] * scale, truth[1] * scale, truth[2], truth[3]];
+    lens_at(entry, &scaled, side)
+}
+
+/// The camera of `entry` with the pinhole part `[fx, fy, cx, cy]` and the terms of [`LENSES`].
+fn lens_at(entry: &ModelEntry, pinhole: &[f64; 4], side: usize) -> Result<Camera> {
+    let calibration = entry.calibration.as_ref().ok_or_else(|| {
+        Error::invalid_argument(
+            "model",
+            format!(
+                "the chessboard preset cannot simulate the `{}` model (expected one of {})",
+                entry.name,
+                chessboard_models().join(", ")
+            ),
+        )
+    })?;
+    let fy = if calibration.focal_pair.is_some() {
+        pinhole[1]
+    } else {
+        pinhole[0]
+    };
+    let k = registry::k_from_params(&[pinhole[0], fy, pinhole[2], pinhole[3]]);
+    let mut params = (calibration.from_pinhole)(&k, WIDTH, HEIGHT, PIXEL_SIZE);
+    let constants = ModelConstants {
+        width: WIDTH,
+        height: HEIGHT,
+        pixel_size: Some(PIXEL_SIZE),
+    };
+    let f = pinhole_part(&(entry.build)(&params, &constants)?).map_or(1.0, |p| p[0] * PIXEL_SIZE);
+    let terms = LENSES
+        .iter()
+        .find(|(name, _)| *name == entry.name)
+        .map_or(&[][..], |(_, sides)| sides[side]);
+    for &(name, value, degree) in terms {
+        let index = entry.param_index(name).ok_or_else(|| {
+            Error::Invalid(format!(
+                "the `{}` model has no parameter `{name}`",
+                entry.name
+            ))
+        })?;
+        params[index] = value / f.powi(degree);
+    }
+    (entry.build)(&params, &constants)
+}
+
+/// Plane units per pixel of the simulated cameras (photogrammetric's plane unit is the pixel).
+const PIXEL_SIZE: f64 = 1.0;
+
+/// `[fx, fy, cx, cy]` (pixels) of a camera, from its registry entry.
+fn pinhole_part(camera: &Camera) -> Option<[f64; 4]> {
+    let part = camera.entry().pinhole_part?;
+    Some(part(&camera.params(), &camera.constants()))
+}
+
+/// The models the chessboard preset simulates: every registry model that can be calibrated.
+pub fn chessboard_models() -> Vec<&'static str> {
+    registry::MODELS
+        .iter()
+        .filter(|e| e.calibration.is_some())
+        .map(|e| e.name)
+        .collect()
+}
+
+fn wide_angle_models() -> String {
+    registry::MODELS
+        .iter()
+        .filter(|e| e.wide_angle)
+        .map(|e| e.name)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 pub(super) fn generate(
@@ -128,7 +288,7 @@ pub(super) fn generate(
         name: "left".into(),
         width: WIDTH,
         height: HEIGHT,
-        camera: camera_for(&o.model, &BROWN_TRUTH[0])?,
+        camera: lens(&o.model, 0, o.fov_deg)?,
         rig_from_camera: Pose::identity(),
         exterior: None,
     }];
@@ -139,7 +299,7 @@ pub(super) fn generate(
             name: "right".into(),
             width: WIDTH,
             height: HEIGHT,
-            camera: camera_for(&o.model, &BROWN_TRUTH[1])?,
+            camera: lens(&o.model, 1, o.fov_deg)?,
             rig_from_camera: Pose::new(rotation, Vector3::new(120.0, 0.0, 0.0)),
             exterior: None,
         });
@@ -159,26 +319,18 @@ pub(super) fn generate(
         0.0,
     );
     let board_width = f64::from(o.cols - 1) * o.spacing;
-    let d0 = 1000.0 * board_width / (0.5 * f64::from(WIDTH));
+    let f0 = match o.fov_deg {
+        None => 1000.0,
+        Some(_) => pinhole_part(&cameras[0].camera).map_or(1000.0, |p| p[0]),
+    };
+    let d0 = f0 * board_width / (0.5 * f64::from(WIDTH));
+    let half_fov = o.fov_deg.map(|fov| (fov / 2.0).to_radians());
 
     let mut frames = Vec::with_capacity(o.views);
     for index in 0..o.views {
         let mut accepted = None;
         for _ in 0..MAX_DRAWS_PER_VIEW {
-            let depth = uniform(rng, 0.55, 1.25) * d0;
-            let lateral = Vector3::new(
-                uniform(rng, -0.25, 0.25) * depth,
-                uniform(rng, -0.2, 0.2) * depth,
-                depth,
-            );
-            let axis_angle = uniform(rng, 0.0, std::f64::consts::TAU);
-            let tilt = uniform(rng, 0.0, 45.0_f64.to_radians());
-            let roll = uniform(rng, -std::f64::consts::PI, std::f64::consts::PI);
-            let tilt_axis = Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0);
-            let rotation = UnitQuaternion::from_scaled_axis(Vector3::z() * roll)
-                * UnitQuaternion::from_scaled_axis(tilt_axis * tilt);
-            // The board centre maps to `lateral`: t = lateral − R·centre.
-            let rig_from_target = Pose::new(rotation, lateral - rotation * centre);
+            let rig_from_target = board_pose(rng, d0, &centre, half_fov);
             if let Some(views) =
                 observe_all(&cameras, &rig_from_target, &corners, options.noise_px, rng)
             {
@@ -212,6 +364,47 @@ pub(super) fn generate(
         points: Vec::new(),
         initial: None,
     })
+}
+
+/// A random `rig_from_target` of the board (centre `centre` in the target frame) at depth
+/// `[0.55, 1.25]·d0`: in the central field, or anywhere within `half_fov` of the axis facing
+/// the camera (see the [module documentation](self)).
+fn board_pose(rng: &mut ChaCha8Rng, d0: f64, centre: &Vector3<f64>, half_fov: Option<f64>) -> Pose {
+    let depth = uniform(rng, 0.55, 1.25) * d0;
+    let (lateral, facing) = match half_fov {
+        None => (
+            Vector3::new(
+                uniform(rng, -0.25, 0.25) * depth,
+                uniform(rng, -0.2, 0.2) * depth,
+                depth,
+            ),
+            None,
+        ),
+        Some(half) => {
+            let alpha = uniform(rng, 0.0, half);
+            let beta = uniform(rng, 0.0, std::f64::consts::TAU);
+            let direction = Vector3::new(
+                alpha.sin() * beta.cos(),
+                alpha.sin() * beta.sin(),
+                alpha.cos(),
+            );
+            let facing = UnitQuaternion::rotation_between(&Vector3::z(), &direction);
+            (
+                direction * depth,
+                Some(facing.unwrap_or_else(UnitQuaternion::identity)),
+            )
+        }
+    };
+    let axis_angle = uniform(rng, 0.0, std::f64::consts::TAU);
+    let tilt = uniform(rng, 0.0, 45.0_f64.to_radians());
+    let roll = uniform(rng, -std::f64::consts::PI, std::f64::consts::PI);
+    let tilt_axis = Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0);
+    let board = UnitQuaternion::from_scaled_axis(Vector3::z() * roll)
+        * UnitQuaternion::from_scaled_axis(tilt_axis * tilt);
+    // (The default placement multiplies nothing more, so its poses stay bit for bit.)
+    let rotation = facing.map_or(board, |f| f * board);
+    // The board centre maps to `lateral`: t = lateral − R·centre.
+    Pose::new(rotation, lateral - rotation * centre)
 }
 
 /// Observes every corner in every camera, or `None` if any corner is out of any image.

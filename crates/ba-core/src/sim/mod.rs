@@ -9,15 +9,28 @@
 //! Every preset is deterministic for a given seed: all randomness comes from one
 //! [`rand_chacha::ChaCha8Rng`] seeded with [`SimOptions::seed`], drawn in a fixed order.
 //! Conventions: see [`crate::conventions`].
+//!
+//! What `bacal simulate` does, in library calls:
+//! ```text
+//! check_budget(&preset, images)?                      the counts against the memory budget
+//! let mut scene = generate(&preset, &options)?;       the scene
+//! distortion::apply(&mut scene, how)?;                optional: Δ added at the ideal point
+//! render::render_scene_views(&scene, &photometric, 4) optional: the chessboard views as images
+//! write::scene_files(&scene)? / write::image_files(…)  the files' bytes, to commit
+//! ```
 
+mod budget;
 mod chessboard;
+pub mod distortion;
 pub mod render;
 mod sfm;
 mod thesis_two_plane;
 mod vehicle;
 pub mod write;
 
-pub use chessboard::{ChessboardOptions, RigKind};
+pub use budget::{CAMERA_BYTES, OBSERVATION_BYTES, RENDERED_VIEW_BYTES, check_budget};
+pub use chessboard::{ChessboardOptions, RigKind, chessboard_models, lens as chessboard_lens};
+pub use distortion::DistortionApplied;
 pub use sfm::SfmOptions;
 pub use vehicle::VehicleOptions;
 

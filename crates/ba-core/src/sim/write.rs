@@ -73,6 +73,38 @@ pub fn scene_files(scene: &Scene) -> Result<Vec<(&'static str, Vec<u8>)>> {
     Ok(files)
 }
 
+/// The PNG files of the rendered views of `scene` (`images[frame][view]`, as
+/// [`super::render::render_scene_views`] returns them), named `dir/CAMERA_FRAME.png`, and the
+/// scene's observations with each view's `image` field naming its file: relative to `base`
+/// when `dir` lies inside it (the observations are written into `base`), else as given.
+pub fn image_files(
+    scene: &Scene,
+    images: &[Vec<image::GrayImage>],
+    dir: &Path,
+    base: &Path,
+) -> Result<(Observations, Vec<(PathBuf, Vec<u8>)>)> {
+    let mut observations = to_observations(scene);
+    let mut files = Vec::new();
+    for ((frame, sim_frame), row) in observations
+        .frames
+        .iter_mut()
+        .zip(&scene.frames)
+        .zip(images)
+    {
+        for ((view, sim_view), img) in frame.views.iter_mut().zip(&sim_frame.views).zip(row) {
+            let camera = &scene.cameras[sim_view.camera].name;
+            let path = dir.join(format!("{camera}_{}.png", sim_frame.id));
+            let mut png = Vec::new();
+            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .map_err(|e| Error::Invalid(format!("encoding {}: {e}", path.display())))?;
+            let shown = path.strip_prefix(base).unwrap_or(&path);
+            view.image = Some(shown.to_string_lossy().into_owned());
+            files.push((path, png));
+        }
+    }
+    Ok((observations, files))
+}
+
 /// The scene's observations as a `bacal.observations/1` document.
 pub fn to_observations(scene: &Scene) -> Observations {
     let targets = scene

@@ -181,6 +181,19 @@ fn check_reduced(
     if factored && resid <= 1e-6 * norm(&b) && x.iter().all(|v| v.is_finite()) {
         return Ok(());
     }
+    // Many null directions chain the replaced pivots: the solution can overflow to NaN and
+    // would name no block. A larger pivot floor bounds that growth and still lets the null
+    // directions dominate `x` (by ~1/floor), so the blocks are found with the first floor
+    // whose solution is finite.
+    let (mut floor, mut solved) = (tol, factored);
+    while !(solved && x.iter().all(|v| v.is_finite())) && floor < 1e-3 {
+        floor *= 100.0;
+        x.clone_from(&b);
+        solved = direct.factor(st, s, Some(floor));
+        if solved {
+            direct.solve(&mut x);
+        }
+    }
     // Blocks moved by the null directions.
     let mut per_block: Vec<(f64, usize)> = (0..st.nc)
         .map(|c| {
@@ -191,7 +204,8 @@ fn check_reduced(
         })
         .collect();
     let max = per_block.iter().fold(0.0f64, |m, v| m.max(v.0));
-    per_block.retain(|v| v.0 >= 1e-2 * max);
+    // (A coordinate still not finite is moved without bound: named too.)
+    per_block.retain(|v| !v.0.is_finite() || v.0 >= 1e-2 * max);
     let blocks: Vec<usize> = per_block.iter().map(|v| v.1).collect();
     Err(deficient(
         problem,

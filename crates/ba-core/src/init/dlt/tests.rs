@@ -440,3 +440,22 @@ fn seed_formulas_on_l_coefficients_with_the_sign_of_d_fixed() {
         assert!((m - d.m).norm() < 1e-9, "{m} vs {}", d.m);
     }
 }
+
+#[test]
+fn the_seeds_least_squares_recovers_p_on_projective_data_and_refuses_what_estimate_refuses() {
+    let mut r = rng(101);
+    let mut worst = 0.0f64;
+    for _ in 0..50 {
+        let k = random_k(&mut r);
+        let s = scene(&mut r, r.random_range(MIN_POINTS..40), k);
+        let seed = estimate_seed(&s.points, &s.pixels).unwrap();
+        worst = worst.max(rel_err(&seed.projection_matrix(), &truth_p(&s)));
+    }
+    // Unnormalised pixels (hundreds) and unit points: a condition number of ~1e6 or so.
+    assert!(worst < 1e-7, "P rel {worst:e}");
+    let s = scene(&mut r, 5, random_k(&mut r));
+    assert!(matches!(
+        estimate_seed(&s.points, &s.pixels),
+        Err(Error::Degenerate(Degeneracy::TooFewPoints { .. }))
+    ));
+}
