@@ -77,8 +77,11 @@ DELIBERATE: dict[str, str] = {
     "the OS error no longer printed twice after the solve",
     "adjust-error-missing": "#15 messages: the OS error printed once (was twice)",
     "trajectory-error-calibration-missing": "#15 messages: the OS error printed once (was twice)",
-    "trajectory-sparse-compare": "#15 messages: a rank deficiency without block names no longer "
-    "prints an empty list (`problem:  move` became `problem: move`)",
+    "trajectory-sparse-compare": "#15 messages: a rank deficiency whose check overflowed named no "
+    "block (`problem:  move`); the check now retries with a larger pivot floor and names the "
+    "blocks",
+    "calibrate-error-correlation": "#15 messages: an out-of-range --correlation-warning names the "
+    "flag (`--correlation-warning: the correlation warning threshold …`)",
     "calibrate-error-no-input": "#10 images: the message for a missing input names the new "
     "image input (`--images IMAGE… --board SPEC`)",
     "undistort-error-image-garbage": "#10 images: undistort reads images through "

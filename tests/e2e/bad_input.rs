@@ -91,6 +91,7 @@ const CASES: &[Case] = &[
     Case { name: "trajectory rate negative", files: &[VEH, VINIT], args: &["adjust", "{d}/veh.json", "--initial", "{d}/init.json", "--rate", "-5"], code: 2, msg: "is not a rate in Hz > 0" },
     Case { name: "trajectory rate zero", files: &[VEH, VINIT], args: &["adjust", "{d}/veh.json", "--initial", "{d}/init.json", "--rate", "0"], code: 2, msg: "is not a rate in Hz > 0" },
     Case { name: "trajectory negative fx in initial", files: &[VEH, ("init.json", Src::GenEdit("vehicle/initial.json", "\"fx\": 900.0", "\"fx\": -900.0"))], args: &["adjust", "{d}/veh.json", "--initial", "{d}/init.json", "--output", "{d}/out.json"], code: 2, msg: "intrinsic `fx` = -900 is invalid" },
+    Case { name: "trajectory rank deficiency names blocks", files: &[("veh.json", Src::Gen("sparse-holdout.json")), ("init.json", Src::Gen("sparse/initial.json"))], args: &["adjust", "{d}/veh.json", "--initial", "{d}/init.json", "--knot-spacing", "0.15", "--output", "{d}/out.json", "--tum", "{d}/out.tum", "-q"], code: 1, msg: "rank-deficient problem: `control rotation " },
     Case { name: "trajectory missing initial", files: &[VEH], args: &["adjust", "{d}/veh.json", "--initial", "{d}/none.json"], code: 2, msg: "none.json: No such file" },
     Case { name: "trajectory duplicate key", files: &[("veh.json", Src::GenEdit("vehicle/observations.json", "\"format\": \"bacal.observations/1\",", "\"format\": \"bacal.observations/1\", \"format\": \"x\","))], args: &["adjust", "{d}/veh.json"], code: 2, msg: "the key \"format\" appears twice" },
     Case { name: "trajectory negative knot spacing", files: &[VEH, VINIT], args: &["adjust", "{d}/veh.json", "--initial", "{d}/init.json", "--knot-spacing", "-1"], code: 2, msg: "--knot-spacing" },
@@ -112,6 +113,10 @@ const CASES: &[Case] = &[
     Case { name: "calibrate yaml folder missing", files: &[OBS], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json", "--opencv-yaml", "{d}/nope/out.yaml"], code: 2, msg: "does not exist" },
     Case { name: "calibrate significance out of range", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--significance", "2", "-o", "{d}/out.json"], code: 2, msg: "the significance level must lie in (0, 1), got 2" },
     Case { name: "calibrate negative warning level", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--correlation-warning", "-1", "-o", "{d}/out.json"], code: 2, msg: "the correlation warning threshold must lie in (0, 1], got -1" },
+    Case { name: "calibrate significance names the flag", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--significance", "2", "-o", "{d}/out.json"], code: 2, msg: "--significance: the significance level" },
+    Case { name: "calibrate correlation warning names the flag", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--correlation-warning", "1.5", "-o", "{d}/out.json"], code: 2, msg: "--correlation-warning: the correlation warning threshold must lie in (0, 1], got 1.5" },
+    Case { name: "calibrate huge significance in scientific notation", files: &[OBS], args: &["calibrate", "{d}/obs.json", "--significance", "1e300", "-o", "{d}/out.json"], code: 2, msg: "--significance: the significance level must lie in (0, 1), got 1e300" },
+    Case { name: "calibrate collinear views (degenerate)", files: &[("obs.json", Src::Gen("collinear.json"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json"], code: 2, msg: "degenerate configuration: the target points are collinear" },
     Case { name: "calibrate no frames", files: &[("obs.json", Src::Gen("no-frames.json"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json"], code: 2, msg: "has no views of a target" },
     Case { name: "calibrate point id beyond the board", files: &[("obs.json", Src::Edit(CHESS, "[0, 727.6308337083278", "[999, 727.6308337083278"))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json"], code: 2, msg: "999" },
     Case { name: "calibrate pixel not a number", files: &[("obs.json", Src::Edit(CHESS, "[0, 727.6308337083278", "[0, \"x\""))], args: &["calibrate", "{d}/obs.json", "-o", "{d}/out.json"], code: 2, msg: "frames[0].views[0].points[0]" },
@@ -148,6 +153,8 @@ const CASES: &[Case] = &[
     Case { name: "simulate negative noise", files: &[], args: &["simulate", "--preset", "chessboard", "--noise-px", "-1", "--out", "{d}/sim"], code: 2, msg: "invalid value '-1' for '--noise-px" },
     Case { name: "simulate unknown preset", files: &[], args: &["simulate", "--preset", "moon", "--out", "{d}/sim"], code: 2, msg: "moon" },
     Case { name: "simulate out is a file", files: &[("sim", Src::Text("a file"))], args: &["simulate", "--preset", "chessboard", "--views", "3", "--out", "{d}/sim"], code: 2, msg: "sim" },
+    Case { name: "simulate field of view the model cannot image", files: &[], args: &["simulate", "--preset", "chessboard", "--model", "brown", "--fov", "190", "--out", "{d}/sim"], code: 2, msg: "--fov: the `brown` model cannot image a ray 95° off the axis" },
+    Case { name: "simulate added distortion on a brown camera", files: &[], args: &["simulate", "--preset", "chessboard", "--distortion", "added", "--out", "{d}/sim"], code: 2, msg: "--distortion: the correction can be added at the ideal point only for photogrammetric" },
     Case { name: "simulate jitter out of range", files: &[], args: &["simulate", "--preset", "vehicle", "--time-jitter", "0.7", "--out", "{d}/sim"], code: 2, msg: "jitter" },
     // ---- detect ----
     Case { name: "detect no images", files: &[], args: &["detect", "--board", "chessboard:9x6:25mm", "--output", "{d}/out.json", "{d}/none/*.png"], code: 2, msg: "none" },
@@ -184,6 +191,48 @@ fn generated() -> &'static Path {
         let grey = |w: u32, h: u32| {
             image::GrayImage::from_fn(w, h, |u, v| image::Luma([((u ^ v) & 0xff) as u8]))
         };
+        // The sparse vehicle without the frames the knot-spacing search holds out first
+        // (every 5th observed frame from the 3rd, never the first or last): a fit at 0.15 s
+        // is rank deficient along many controls, where the rank check's solve overflowed and
+        // named no block before.
+        let out = bacal()
+            .args([
+                "simulate", "--preset", "vehicle", "--sparse", "--frames", "20", "--seed", "1",
+            ])
+            .arg("--out")
+            .arg(dir.join("sparse"))
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        let mut sparse: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("sparse/observations.json")).unwrap(),
+        )
+        .unwrap();
+        let frames = sparse["frames"].as_array().unwrap().clone();
+        let seen = |f: &serde_json::Value| {
+            f["views"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|v| !v["points"].as_array().unwrap().is_empty())
+        };
+        let observed: Vec<usize> = (0..frames.len()).filter(|&i| seen(&frames[i])).collect();
+        let held: Vec<usize> = (1..observed.len().saturating_sub(1))
+            .filter(|p| p % 5 == 2)
+            .map(|p| observed[p])
+            .collect();
+        assert!(!held.is_empty());
+        sparse["frames"] = serde_json::Value::Array(
+            (0..frames.len())
+                .filter(|i| !held.contains(i))
+                .map(|i| frames[i].clone())
+                .collect(),
+        );
+        std::fs::write(
+            dir.join("sparse-holdout.json"),
+            serde_json::to_string(&sparse).unwrap(),
+        )
+        .unwrap();
         grey(640, 480).save(dir.join("grey640x480.png")).unwrap();
         grey(320, 240).save(dir.join("grey320x240.png")).unwrap();
         let mut jpeg = Vec::new();
@@ -206,6 +255,17 @@ fn generated() -> &'static Path {
         write("one-frame-mono.json", &frames(CHESS, 1));
         write("one-frame-stereo.json", &frames(STEREO, 1));
         write("no-frames.json", &frames(CHESS, 0));
+        // Every view's points on one line (row 0 of the 9 × 6 board): degenerate views.
+        let mut collinear = frames(CHESS, usize::MAX);
+        for frame in collinear["frames"].as_array_mut().unwrap() {
+            for view in frame["views"].as_array_mut().unwrap() {
+                view["points"]
+                    .as_array_mut()
+                    .unwrap()
+                    .retain(|p| p[0].as_u64().unwrap() < 9);
+            }
+        }
+        write("collinear.json", &collinear);
         let mut far = frames(CV_OBS, 1);
         for view in far["frames"][0]["views"].as_array_mut().unwrap() {
             for p in view["points"].as_array_mut().unwrap() {

@@ -372,6 +372,11 @@ fn thesis_scene_with_the_correction_added_reproduces_the_thesis_dlt() {
                 .unwrap()
                 .decompose_photogrammetric()
                 .unwrap();
+            // The seed's decomposition has no skew term: its κ = atan2(−m21, m11) with the
+            // first row not orthogonalised, fx m1 + s m2 normalised (bacal's differs by 0.011°).
+            let m = &d.m;
+            let m11 = (d.fx * m[(0, 0)] + d.skew * m[(1, 0)]) / d.fx.hypot(d.skew);
+            let kappa = (-m[(1, 0)]).atan2(m11);
             let got = [
                 d.center.x,
                 d.center.y,
@@ -380,7 +385,7 @@ fn thesis_scene_with_the_correction_added_reproduces_the_thesis_dlt() {
                 d.y0,
                 d.angles.omega.to_degrees(),
                 d.angles.phi.to_degrees(),
-                d.angles.kappa.to_degrees(),
+                kappa.to_degrees(),
                 d.f,
             ];
             for (g, w) in got.iter().zip(want) {

@@ -5,8 +5,10 @@
 //! cargo run -p ba-core --example thesis_dlt                       # simulates both ways itself
 //! cargo run -p ba-core --example thesis_dlt -- OBSERVATIONS.json [PIXEL_SIZE]
 //! ```
-//! Each is computed with the seed's own least squares (`L12 = 1`, eq. 4.2.5,
-//! `ba_core::init::dlt::estimate_seed`) and with bacal's normalised DLT (`estimate`).
+//! Each is computed the seed's way — its least squares (`L12 = 1`, eq. 4.2.5,
+//! `ba_core::init::dlt::estimate_seed`) and its decomposition without a skew term (κ from the
+//! first row as estimated) — and bacal's way (the normalised DLT, `estimate`, and the
+//! decomposition that separates the skew).
 //! Without an argument it simulates the `thesis-two-plane` preset without noise twice: with
 //! the correction as the camera model defines it (`x̄ + Δ(x̄) = x̄ᵢ`) and added at the ideal
 //! point (`x̄ = x̄ᵢ + Δ(x̄ᵢ)`, `bacal simulate --distortion added`, see
@@ -69,6 +71,14 @@ fn dlt_per_camera(
         } else {
             dlt::estimate(&xyz, &plane)?.decompose_photogrammetric()?
         };
+        // The seed's decomposition has no skew term: its κ = atan2(−m21, m11) with the first
+        // row not orthogonalised (fx m1 + s m2, normalised); bacal's separates the skew.
+        let kappa = if seed_least_squares {
+            let m11 = (d.fx * d.m[(0, 0)] + d.skew * d.m[(1, 0)]) / d.fx.hypot(d.skew);
+            (-d.m[(1, 0)]).atan2(m11)
+        } else {
+            d.angles.kappa
+        };
         out.push([
             d.center.x,
             d.center.y,
@@ -77,7 +87,7 @@ fn dlt_per_camera(
             d.y0,
             d.angles.omega.to_degrees(),
             d.angles.phi.to_degrees(),
-            d.angles.kappa.to_degrees(),
+            kappa.to_degrees(),
             d.f,
         ]);
     }
@@ -120,7 +130,7 @@ fn main() -> Result<(), ba_core::Error> {
             None => 0.001,
         };
         let obs = observations::read_file(std::path::Path::new(&path))?;
-        for (label, seed) in [("seed's DLT (L12 = 1)", true), ("normalised DLT", false)] {
+        for (label, seed) in [("the seed's DLT", true), ("bacal's DLT", false)] {
             print(
                 &format!("{path}, {label}"),
                 &dlt_per_camera(&obs, pixel_size, seed)?,
@@ -145,7 +155,7 @@ fn main() -> Result<(), ba_core::Error> {
         let mut scene = sim::generate(&Preset::ThesisTwoPlane, &options)?;
         sim::distortion::apply(&mut scene, how)?;
         let obs = sim::write::to_observations(&scene);
-        for (method, seed) in [("seed's DLT (L12 = 1)", true), ("normalised DLT", false)] {
+        for (method, seed) in [("the seed's DLT", true), ("bacal's DLT", false)] {
             print(
                 &format!("{label}, {method}"),
                 &dlt_per_camera(&obs, 0.001, seed)?,

@@ -447,13 +447,15 @@ fn the_seeds_least_squares_recovers_p_on_projective_data_and_refuses_what_estima
     let mut worst = 0.0f64;
     for _ in 0..50 {
         let k = random_k(&mut r);
-        let s = scene(&mut r, r.random_range(MIN_POINTS..40), k);
+        let n = r.random_range(MIN_POINTS..40);
+        let s = scene(&mut r, n, k);
         let seed = estimate_seed(&s.points, &s.pixels).unwrap();
         worst = worst.max(rel_err(&seed.projection_matrix(), &truth_p(&s)));
     }
     // Unnormalised pixels (hundreds) and unit points: a condition number of ~1e6 or so.
     assert!(worst < 1e-7, "P rel {worst:e}");
-    let s = scene(&mut r, 5, random_k(&mut r));
+    let k = random_k(&mut r);
+    let s = scene(&mut r, 5, k);
     assert!(matches!(
         estimate_seed(&s.points, &s.pixels),
         Err(Error::Degenerate(Degeneracy::TooFewPoints { .. }))
