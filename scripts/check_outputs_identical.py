@@ -81,6 +81,9 @@ DELIBERATE: dict[str, str] = {
     "prints an empty list (`problem:  move` became `problem: move`)",
     "calibrate-error-no-input": "#10 images: the message for a missing input names the new "
     "image input (`--images IMAGE… --board SPEC`)",
+    "calibrate-error-model": "#11 registry: the --model error lists every model of the "
+    "camera-model registry (kb4, double-sphere, eucm, rational, rational-prism with their terms; "
+    "was the pre-registry list)",
     "undistort-error-image-garbage": "#10 images: undistort reads images through "
     "detect::load (truncated JPEGs refused); the message names the file once, then the fault",
     "calibrate-chessboard": _VALIDITY,
