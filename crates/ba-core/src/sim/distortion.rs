@@ -38,7 +38,7 @@ pub fn project_added(camera: &Camera, p_cam: &Vector3<f64>) -> Option<Vector2<f6
         return None;
     };
     let geometry = camera.geometry()?;
-    if !(p_cam.z > 0.0) {
+    if !p_cam.z.is_finite() || p_cam.z <= 0.0 {
         return None;
     }
     let p = camera.params();

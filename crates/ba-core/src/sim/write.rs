@@ -73,6 +73,9 @@ pub fn scene_files(scene: &Scene) -> Result<Vec<(&'static str, Vec<u8>)>> {
     Ok(files)
 }
 
+/// Files by path, with their bytes.
+pub type Files = Vec<(PathBuf, Vec<u8>)>;
+
 /// The PNG files of the rendered views of `scene` (`images[frame][view]`, as
 /// [`super::render::render_scene_views`] returns them), named `dir/CAMERA_FRAME.png`, and the
 /// scene's observations with each view's `image` field naming its file: relative to `base`
@@ -82,7 +85,7 @@ pub fn image_files(
     images: &[Vec<image::GrayImage>],
     dir: &Path,
     base: &Path,
-) -> Result<(Observations, Vec<(PathBuf, Vec<u8>)>)> {
+) -> Result<(Observations, Files)> {
     let mut observations = to_observations(scene);
     let mut files = Vec::new();
     for ((frame, sim_frame), row) in observations
