@@ -265,10 +265,15 @@ fn thesis_two_plane_fixture_selects_the_model_and_reports_the_checks() {
         let c = &cal["cameras"][cam];
         assert_eq!(c["model"], "photogrammetric");
         assert_eq!(c["constants"]["pixel_size"], 0.001);
-        // K2 and P1 are zero in the truth: removed.
+        // K2 is zero in the truth and K3 (±1e-4) far below one σ at this noise: both
+        // removed (nested: never K3 without K2). P1 is zero but P2 is not: the tangential
+        // terms are one unit, both estimated (issue #12).
         let fixed = c["fixed"].as_array().unwrap();
         assert!(
-            fixed.contains(&json!("K2")) && fixed.contains(&json!("P1")),
+            fixed.contains(&json!("K2"))
+                && fixed.contains(&json!("K3"))
+                && !fixed.contains(&json!("P1"))
+                && !fixed.contains(&json!("P2")),
             "{cam}: {fixed:?}"
         );
     }

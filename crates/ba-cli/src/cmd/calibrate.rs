@@ -19,7 +19,9 @@ use anyhow::Context;
 use ba_core::Error;
 use ba_core::calib::summary::{summary_json, summary_text};
 use ba_core::calib::text::{self, TextOptions};
-use ba_core::calib::{self, CalibrateOptions, CalibrationData, FixedParam, LogLevel, ModelRequest};
+use ba_core::calib::{
+    self, CalibrateOptions, CalibrationData, Criterion, FixedParam, LogLevel, ModelRequest,
+};
 use ba_core::io::commit::Outputs;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations;
@@ -62,7 +64,11 @@ pub struct Args {
     /// Warn when the normal matrix's condition number exceeds this.
     #[arg(long, default_value_t = 1.2e12)]
     pub condition_warning: f64,
-    /// Significance level α of model selection (F test).
+    /// How model selection compares the nested candidate models: bic (default), aic,
+    /// held-out (cross-validation over frames) or f-test (backward F tests at --significance).
+    #[arg(long, default_value = "bic")]
+    pub criterion: String,
+    /// Significance level α of the F tests of `--criterion f-test`.
     #[arg(long, default_value_t = 0.01)]
     pub significance: f64,
     /// Print a machine summary (`bacal.solve-summary/1` + calibration figures) on stdout.
@@ -139,6 +145,7 @@ fn options(args: &Args) -> anyhow::Result<CalibrateOptions> {
         pixel_size: args.pixel_size,
         correlation_warning: args.correlation_warning,
         condition_warning: args.condition_warning,
+        criterion: Criterion::parse(&args.criterion).context("--criterion")?,
         significance: args.significance,
         max_iterations: args.max_iterations,
         threads: args.threads,

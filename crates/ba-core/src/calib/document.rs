@@ -179,6 +179,33 @@ impl Calibrated {
         Ok(root)
     }
 
+    /// The candidate models of model selection (and of the family choice) with their scores,
+    /// as a JSON array.
+    pub fn candidates_json(&self) -> Value {
+        let finite = |x: Option<f64>| match x {
+            Some(v) if v.is_finite() => Value::from(v),
+            _ => Value::Null,
+        };
+        Value::Array(
+            self.candidates
+                .iter()
+                .map(|c| {
+                    json!({
+                        "camera": self.data.cameras[c.camera].name,
+                        "model": c.model,
+                        "parameters": c.parameters,
+                        "vtv": finite(Some(c.vtv)),
+                        "aic": finite(Some(c.aic)),
+                        "bic": finite(Some(c.bic)),
+                        "held_out_rms_px": finite(c.held_out_rms_px),
+                        "chosen": c.chosen,
+                        "note": c.note,
+                    })
+                })
+                .collect(),
+        )
+    }
+
     /// The model-selection steps as a JSON array.
     pub fn selection_json(&self) -> Result<Value> {
         let finite = |x: Option<f64>| match x {

@@ -8,7 +8,8 @@
 //!      rig_from_camera by a robust average over shared frames                        [rig]
 //!   3. the joint self-calibrating bundle adjustment: intrinsics per camera, rig_from_camera
 //!      per non-reference camera, rig_from_target per frame (Schur-eliminated)         [fit]
-//!   4. --model auto: backward elimination of distortion terms with an F test         [select]
+//!   4. --model auto: the nested candidates of the distortion terms, scored by BIC
+//!      (or F tests, AIC, held-out views: --criterion)                                [select]
 //!   5. σ0, σ of every parameter, correlations, condition number, rank, RMS per view and
 //!      camera, worst observations, baselines with σ                                  [quality]
 //! ```
@@ -18,8 +19,10 @@
 
 pub mod data;
 pub mod document;
+pub(crate) mod family;
 pub(crate) mod fit;
 pub mod ftest;
+pub(crate) mod held_out;
 pub(crate) mod initial;
 pub mod model;
 pub mod opencv_yaml;
@@ -45,4 +48,4 @@ pub use pipeline::{
     ViewStat, calibrate, calibrate_with_log,
 };
 pub use quality::{ObservationResidual, Quality};
-pub use select::SelectionStep;
+pub use select::{CandidateScore, Criterion, SelectionStep};

@@ -130,6 +130,93 @@ impl Family {
     }
 }
 
+/// How model selection groups a family's distortion terms (see [`Family::term_structure`]).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct TermStructure {
+    /// Ordered chains (positions in the term list): a candidate model frees a prefix of each
+    /// chain (`k1`, `k1 k2`, …), never a later term without the earlier ones.
+    pub chains: Vec<Vec<usize>>,
+    /// Units: terms freed and held together (`p1 p2`; the thin prism `s1 … s4`).
+    pub units: Vec<Vec<usize>>,
+}
+
+impl TermStructure {
+    /// Every candidate of the nested lattice: per chain a prefix length `0 ..= len`, per unit
+    /// off or on; the full model first, then in decreasing number of terms.
+    pub fn candidates(&self) -> Vec<TermSet> {
+        let mut sets: Vec<TermSet> = vec![0];
+        for chain in &self.chains {
+            let mut next = Vec::new();
+            for &s in &sets {
+                let mut with = s;
+                next.push(with);
+                for &k in chain {
+                    with |= 1 << k;
+                    next.push(with);
+                }
+            }
+            sets = next;
+        }
+        for unit in &self.units {
+            let bits: TermSet = unit.iter().map(|&k| 1 << k).sum();
+            sets = sets.iter().flat_map(|&s| [s, s | bits]).collect();
+        }
+        sets.sort_by_key(|s| std::cmp::Reverse(s.count_ones()));
+        sets
+    }
+
+    /// Whether `free` is a model of the lattice (prefixes of the chains, whole units).
+    pub fn is_nested(&self, free: TermSet) -> bool {
+        let chains_ok = self.chains.iter().all(|chain| {
+            let n = chain.iter().take_while(|&&k| free & (1 << k) != 0).count();
+            chain[n..].iter().all(|&k| free & (1 << k) == 0)
+        });
+        let units_ok = self.units.iter().all(|unit| {
+            let on = unit.iter().filter(|&&k| free & (1 << k) != 0).count();
+            on == 0 || on == unit.len()
+        });
+        chains_ok && units_ok
+    }
+}
+
+impl Family {
+    /// The nested structure of the family's distortion terms, from their names
+    /// ([`crate::conventions`]): the radial terms `k1 k2 …` (`K1 K2 K3`) form one chain in
+    /// index order (`kb4` k1…k4, `rational` k1…k6), the tangential terms `p1 p2` one unit
+    /// (a decentring lens shifts both), the thin-prism terms `s1 … s4` one unit; any other
+    /// term is a unit of its own.
+    pub fn term_structure(self) -> TermStructure {
+        let mut radial = Vec::new();
+        let mut tangential = Vec::new();
+        let mut prism = Vec::new();
+        let mut units = Vec::new();
+        for k in 0..self.num_distortion() {
+            let name = self.distortion_name(k).to_ascii_lowercase();
+            let indexed = name.len() >= 2 && name[1..].chars().all(|c| c.is_ascii_digit());
+            match name.chars().next() {
+                Some('k') if indexed => radial.push(k),
+                Some('p') if indexed => tangential.push(k),
+                Some('s') if indexed => prism.push(k),
+                _ => units.push(vec![k]),
+            }
+        }
+        let chains = if radial.is_empty() {
+            Vec::new()
+        } else {
+            vec![radial]
+        };
+        let mut all_units: Vec<Vec<usize>> = [tangential, prism]
+            .into_iter()
+            .filter(|u| !u.is_empty())
+            .collect();
+        all_units.extend(units);
+        TermStructure {
+            chains,
+            units: all_units,
+        }
+    }
+}
+
 /// `a, b or c`.
 fn or_list(names: &[&str]) -> String {
     match names {
@@ -387,6 +474,37 @@ mod tests {
         ] {
             assert!(ModelRequest::parse(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn term_structures_are_nested() {
+        let brown = Family::BROWN.term_structure();
+        assert_eq!(brown.chains, vec![vec![0, 1, 2]]);
+        assert_eq!(brown.units, vec![vec![3, 4]]);
+        let c = brown.candidates();
+        assert_eq!(c.len(), 8);
+        assert_eq!(c[0], 0b11111);
+        assert!(c.contains(&0) && c.contains(&0b00011) && c.contains(&0b11001));
+        // Never k3 without k2, never p1 without p2.
+        assert!(!c.contains(&0b00101) && !c.contains(&0b01011));
+        assert!(c.iter().all(|&s| brown.is_nested(s)));
+        assert!(!brown.is_nested(0b00101) && !brown.is_nested(0b01000));
+        let pg = Family::PHOTOGRAMMETRIC.term_structure();
+        assert_eq!(pg, brown);
+        for f in Family::all() {
+            let t = f.term_structure();
+            let n: usize = t.chains.iter().map(Vec::len).sum::<usize>()
+                + t.units.iter().map(Vec::len).sum::<usize>();
+            assert_eq!(n, f.num_distortion(), "{}", f.name());
+            let want: usize =
+                t.chains.iter().map(|c| c.len() + 1).product::<usize>() << t.units.len();
+            assert_eq!(t.candidates().len(), want, "{}", f.name());
+        }
+        let rational = Family::from_name("rational").unwrap().term_structure();
+        assert_eq!(rational.chains, vec![vec![0, 1, 2, 3, 4, 5]]);
+        assert_eq!(rational.units, vec![vec![6, 7]]);
+        let kb4 = Family::from_name("kb4").unwrap().term_structure();
+        assert_eq!((kb4.chains.len(), kb4.units.len()), (1, 0));
     }
 
     #[test]

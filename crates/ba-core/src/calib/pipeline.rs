@@ -13,7 +13,7 @@ use super::initial::{camera_start, image_centre, params_from_k};
 use super::model::{Family, FixedParam, ModelRequest, ModelSpec};
 use super::quality::{ObservationResidual, Quality, assess, baseline_and_rotation, rms_of};
 use super::rig::place_cameras;
-use super::select::{SelectionOptions, SelectionStep, select};
+use super::select::{CandidateScore, Criterion, SelectionOptions, SelectionStep, select};
 use crate::camera::{Camera, ImageGeometry};
 use crate::geometry::Pose;
 use crate::io::observations::Observations;
@@ -37,10 +37,11 @@ pub struct CalibrateOptions {
     pub correlation_warning: f64,
     /// A condition number `> condition_warning` is warned about (default 1.2e12, seed 001 §7.8.1).
     pub condition_warning: f64,
-    /// Significance level α of model selection (default 0.01; see [`super::select`]).
+    /// How model selection compares the nested candidates (`--criterion`, default
+    /// [`Criterion::Bic`]; see [`super::select`]).
+    pub criterion: Criterion,
+    /// Significance level α of the F tests of `--criterion f-test` (default 0.01).
     pub significance: f64,
-    /// `|ρ| ≥ redundant_correlation` makes a distortion term a removal candidate (default 0.99).
-    pub redundant_correlation: f64,
     /// A view whose RMS exceeds `outlier_view_factor ×` the overall RMS is warned about
     /// (default 2.5).
     pub outlier_view_factor: f64,
@@ -60,8 +61,8 @@ impl Default for CalibrateOptions {
             pixel_size: None,
             correlation_warning: 0.9,
             condition_warning: 1.2e12,
+            criterion: Criterion::default(),
             significance: 0.01,
-            redundant_correlation: 0.99,
             outlier_view_factor: 2.5,
             max_iterations: 200,
             threads: 0,
@@ -86,11 +87,6 @@ impl CalibrateOptions {
         in_unit(
             "the correlation warning threshold",
             self.correlation_warning,
-            true,
-        )?;
-        in_unit(
-            "the redundancy correlation",
-            self.redundant_correlation,
             true,
         )?;
         in_unit("the significance level", self.significance, false)?;
@@ -236,6 +232,9 @@ pub struct Calibrated {
     pub quality: Quality,
     /// What model selection did (empty for a fixed model).
     pub selection: Vec<SelectionStep>,
+    /// The candidate models model selection fitted, with their scores (empty for a fixed
+    /// model).
+    pub candidates: Vec<CandidateScore>,
     /// Views left out.
     pub excluded: Vec<ExcludedView>,
     /// Warnings (also sent to the log).
@@ -467,6 +466,66 @@ pub fn calibrate_with_log(
     log: &mut dyn FnMut(LogLevel, &str),
 ) -> Result<Calibrated> {
     options.validate()?;
+    if super::family::chooses_family(&data, options) {
+        return super::family::calibrate_choosing_family(data, options, log);
+    }
+    let (mut run, start, layout, mut state, current, mut selection) =
+        start_and_fit(data, options, log)?;
+    let current = run.select_model(&layout, &mut state, current, &mut selection)?;
+    run.finish(
+        layout,
+        state,
+        current,
+        selection,
+        start.excluded,
+        start.initialisation,
+    )
+}
+
+/// The full model's fit of one family (stages 1–4 of [`calibrate_with_log`]), for the
+/// family choice of [`super::family`].
+pub(crate) struct FullModelFit {
+    pub data: CalibrationData,
+    pub setups: Vec<CameraSetup>,
+    pub layout: Layout,
+    pub state: FitState,
+    pub fit: FitOutcome,
+    pub sopt: SolveOptions,
+}
+
+/// Stages 1–4 of [`calibrate_with_log`] (start, rig, layout, joint fit of the full model).
+pub(crate) fn full_model_fit(
+    data: CalibrationData,
+    options: &CalibrateOptions,
+    log: &mut dyn FnMut(LogLevel, &str),
+) -> Result<FullModelFit> {
+    let (run, _, layout, state, fit, _) = start_and_fit(data, options, log)?;
+    Ok(FullModelFit {
+        data: run.data,
+        setups: run.setups,
+        layout,
+        state,
+        fit,
+        sopt: run.sopt,
+    })
+}
+
+/// What stages 1–4 leave for model selection and the checks.
+type Started<'a> = (
+    Run<'a>,
+    Start,
+    Layout,
+    FitState,
+    FitOutcome,
+    Vec<SelectionStep>,
+);
+
+/// Stages 1–4: the linear start, the rig, the joint layout and the joint fit.
+fn start_and_fit<'a>(
+    data: CalibrationData,
+    options: &'a CalibrateOptions,
+    log: &'a mut dyn FnMut(LogLevel, &str),
+) -> Result<Started<'a>> {
     let t0 = Instant::now();
     let logger = Logger {
         log,
@@ -487,6 +546,7 @@ pub fn calibrate_with_log(
         auto,
         totals: Totals::default(),
         t0,
+        candidates: Vec::new(),
     };
     let loss = options.loss;
     if loss.kind != LossKind::Trivial {
@@ -498,18 +558,11 @@ pub fn calibrate_with_log(
     }
     let mut start = run.initialise(&fixed_values)?;
     let rig_from_camera = run.initial_rig(&mut start)?;
-    let (layout, mut state) = run.joint_layout(&start.view_pose, rig_from_camera, start.intrinsics);
+    let intrinsics = std::mem::take(&mut start.intrinsics);
+    let (layout, mut state) = run.joint_layout(&start.view_pose, rig_from_camera, intrinsics);
     let mut selection = Vec::new();
     let current = run.joint_fit(&layout, &mut state, &mut selection)?;
-    let current = run.select_model(&layout, &mut state, current, &mut selection)?;
-    run.finish(
-        layout,
-        state,
-        current,
-        selection,
-        start.excluded,
-        start.initialisation,
-    )
+    Ok((run, start, layout, state, current, selection))
 }
 
 /// A calibration in progress: the data, the per-camera setups (changed by model selection),
@@ -524,6 +577,8 @@ struct Run<'a> {
     sopt: SolveOptions,
     totals: Totals,
     t0: Instant,
+    /// The candidates model selection fitted.
+    candidates: Vec<CandidateScore>,
 }
 
 /// The result of the linear initialisation.
@@ -556,7 +611,19 @@ impl Run<'_> {
             let start = if self.setups[c].family.entry().wide_angle {
                 super::wide_start::equidistant_start(data, c)?
             } else {
-                camera_start(data, c)?
+                // A wide-angle lens fitted with a perspective family (rational on a 140°
+                // field): the equidistant start where the pinhole start fails.
+                match camera_start(data, c) {
+                    Ok(s) => s,
+                    Err(e) => match super::wide_start::equidistant_start(data, c) {
+                        Ok(mut s) => {
+                            s.description =
+                                format!("{} (the pinhole start failed: {e})", s.description);
+                            s
+                        }
+                        Err(_) => return Err(e),
+                    },
+                }
             };
             let how = start.description.clone();
             self.logger.info(format!("camera \"{}\": {how}", info.name));
@@ -791,9 +858,11 @@ impl Run<'_> {
     }
 
     /// 4. The joint fit (a first stage without distortion for a single camera). While the
-    ///    full model is rank deficient and a camera selects its model, the next term of its
-    ///    family's `rank_fallback` (registry) is dropped from those cameras (recorded in
-    ///    `selection`).
+    ///    full model is rank deficient, the next term of each family's `rank_fallback`
+    ///    (registry) is dropped from the cameras that select their model (recorded in
+    ///    `selection`), or, when none does (a forced model), from every camera: then each
+    ///    term held is named in a warning once the fit succeeds, and when no fallback helps
+    ///    the full model's error is returned.
     fn joint_fit(
         &mut self,
         layout: &Layout,
@@ -815,6 +884,14 @@ impl Run<'_> {
             self.totals.initial_rms_px = first.report.initial_rms;
         }
         let mut fallback_step = 0;
+        let forced = !self.auto.iter().any(|&a| a);
+        let falls_back: Vec<bool> = if forced {
+            vec![true; n_cams]
+        } else {
+            self.auto.clone()
+        };
+        let mut first_error = None;
+        let mut held = Vec::new();
         let current = loop {
             let mut trial = state.clone();
             match fit(data, &self.setups, layout, &mut trial, loss, &self.sopt) {
@@ -826,25 +903,32 @@ impl Run<'_> {
                     blocks,
                     more,
                     detail,
-                }) if self.auto.iter().any(|&a| a) => {
+                }) => {
                     let step = fallback_step;
                     fallback_step += 1;
                     let exhausted = (0..n_cams)
-                        .filter(|&c| self.auto[c])
+                        .filter(|&c| falls_back[c])
                         .all(|c| step >= self.setups[c].family.calibration().rank_fallback.len());
+                    let error = Error::RankDeficient {
+                        blocks: blocks.clone(),
+                        more,
+                        detail: detail.clone(),
+                    };
                     if exhausted {
-                        return Err(Error::RankDeficient {
-                            blocks,
-                            more,
-                            detail,
+                        return Err(if forced {
+                            first_error.unwrap_or(error)
+                        } else {
+                            error
                         });
                     }
-                    for c in (0..n_cams).filter(|&c| self.auto[c]) {
+                    first_error.get_or_insert(error);
+                    for c in (0..n_cams).filter(|&c| falls_back[c]) {
                         let setup = &mut self.setups[c];
                         let Some(&term) = setup.family.calibration().rank_fallback.get(step) else {
                             continue;
                         };
-                        if !setup.spec.is_free(term) {
+                        let index = setup.family.distortion_index(term);
+                        if !setup.spec.is_free(term) || setup.user_fixed.contains(&index) {
                             continue;
                         }
                         setup.spec.set_free(term, false);
@@ -853,10 +937,13 @@ impl Run<'_> {
                             data.cameras[c].name,
                             setup.family.distortion_name(term)
                         );
-                        let reason = format!(
-                            "removed: the model with it is rank deficient ({})",
-                            crate::error::rank_message(&blocks, more, &detail)
-                        );
+                        let why = crate::error::rank_message(&blocks, more, &detail);
+                        if forced {
+                            held.push((name, setup.spec.spec_string(), why));
+                            continue;
+                        }
+                        let reason =
+                            format!("removed: the model with it is rank deficient ({why})");
                         self.logger
                             .info(format!("model selection: {name} {reason}"));
                         selection.push(SelectionStep {
@@ -874,6 +961,12 @@ impl Run<'_> {
                 Err(e) => return Err(e),
             }
         };
+        for (name, spec, why) in held {
+            self.logger.warn(format!(
+                "{name} is not determined by these views (the model with it is rank deficient: \
+                 {why}); it is held at 0 (model now {spec})"
+            ));
+        }
         add_totals(&mut self.totals, &current.report);
         if n_cams > 1 {
             self.totals.initial_cost = current.report.initial_cost;
@@ -893,27 +986,29 @@ impl Run<'_> {
         if !self.auto.iter().any(|&a| a) {
             return Ok(current);
         }
-        let before = selection.len();
-        let (out, steps) = select(
+        let selected = select(
             &self.data,
             &mut self.setups,
+            &self.auto,
             layout,
             state,
             current,
             self.options.loss,
             &self.sopt,
             &SelectionOptions {
+                criterion: self.options.criterion,
                 significance: self.options.significance,
-                redundant_correlation: self.options.redundant_correlation,
             },
         )?;
-        for s in &steps {
+        for n in selected.notes {
+            self.logger.info(n);
+        }
+        for s in &selected.steps {
             self.logger
                 .info(format!("model selection: {} {}", s.parameter, s.reason));
         }
-        selection.extend(steps);
-        let solves = selection[before..].iter().filter(|s| s.f.is_some()).count();
-        self.totals.solves += solves;
+        selection.extend(selected.steps);
+        self.totals.solves += selected.candidates.len().saturating_sub(1);
         for c in (0..self.data.cameras.len()).filter(|&c| self.auto[c]) {
             self.logger.info(format!(
                 "camera \"{}\": selected model {}",
@@ -921,7 +1016,8 @@ impl Run<'_> {
                 self.setups[c].spec.spec_string()
             ));
         }
-        Ok(out)
+        self.candidates.extend(selected.candidates);
+        Ok(selected.fit)
     }
 
     /// 6. The checks of the final solve, the statistics, their warnings and the result.
@@ -968,6 +1064,7 @@ impl Run<'_> {
             frames,
             quality,
             selection,
+            candidates: self.candidates,
             excluded,
             warnings: Vec::new(),
             notes: Vec::new(),

@@ -138,15 +138,67 @@ fn camera_text(s: &mut String, c: &CameraResult, units: &str) {
     }
 }
 
+/// The criterion of model selection as the summary names it.
+fn selection_criterion(cal: &Calibrated) -> String {
+    match cal.options.criterion {
+        super::Criterion::FTest => format!("f-test, α = {}", cal.options.significance),
+        c => c.name().to_string(),
+    }
+}
+
+/// The table of candidate models with their scores (the chosen one marked `*`).
+fn candidates_text(s: &mut String, cal: &Calibrated) {
+    if cal.candidates.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\nmodel candidates ({}; * chosen):\n  {:<12} {:<28} {:>5} {:>14} {:>12} {:>12} {:>10}",
+        selection_criterion(cal),
+        "camera",
+        "model",
+        "n",
+        "vᵀv",
+        "AIC",
+        "BIC",
+        "held-out"
+    );
+    let num = |x: f64, w: usize, p: usize| {
+        if x.is_finite() {
+            format!("{x:>w$.p$}")
+        } else {
+            format!("{:>w$}", "–")
+        }
+    };
+    for c in &cal.candidates {
+        let _ = writeln!(
+            s,
+            "{} {:<12} {:<28} {:>5} {} {} {} {}{}",
+            if c.chosen { " *" } else { "  " },
+            cal.data.cameras[c.camera].name,
+            c.model,
+            c.parameters,
+            num(c.vtv, 14, 3),
+            num(c.aic, 12, 2),
+            num(c.bic, 12, 2),
+            num(c.held_out_rms_px.unwrap_or(f64::NAN), 10, 4),
+            c.note
+                .as_ref()
+                .map_or(String::new(), |n| format!("  ({n})"))
+        );
+    }
+}
+
 /// The model selection, correlations, RMS per view, worst observations and the warning count.
 fn details_text(s: &mut String, cal: &Calibrated, worst: usize) {
     let d = &cal.data;
     if !cal.selection.is_empty() {
-        let _ = writeln!(s, "\nmodel selection (α = {}):", cal.options.significance);
+        let _ = writeln!(s, "\nmodel selection ({}):", selection_criterion(cal));
         for st in &cal.selection {
             let _ = writeln!(s, "  {} {}", st.parameter, st.reason);
         }
     }
+    candidates_text(s, cal);
     if !cal.quality.correlations.is_empty() {
         let _ = writeln!(
             s,
@@ -306,6 +358,12 @@ pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
         "warnings": cal.warnings,
         "notes": cal.notes,
     });
+    let mut calibration = calibration;
+    if !cal.candidates.is_empty()
+        && let Value::Object(m) = &mut calibration
+    {
+        m.insert("model_candidates".into(), cal.candidates_json());
+    }
     let mut v = summary.to_value();
     if let Value::Object(m) = &mut v {
         m.insert("calibration".into(), calibration);

@@ -538,3 +538,131 @@ fn the_document_round_trips_through_the_reader() {
     let t = cal.cameras[1].rig_from_camera.inverse().translation;
     assert!(yaml.contains(&format!("{:?}", t.x)), "{yaml}");
 }
+
+/// Observations without the cameras' `model` (so plain `--model auto` chooses the family).
+fn without_models(mut o: Observations) -> Observations {
+    for c in &mut o.cameras {
+        c.model = None;
+    }
+    o
+}
+
+#[test]
+fn nested_selection_keeps_k2_before_k3() {
+    // Issue #12: seed 5 of the default chessboard (k3 = 0) made the old elimination drop k2
+    // (ρ(k2, k3) ≈ −0.98 in the full model) and keep k3: `brown:k1,k3,p1`.
+    let (s, o) = scene(&chessboard(20, RigKind::Mono), 0.5, 5);
+    for criterion in [Criterion::Bic, Criterion::FTest] {
+        let cal = calibrate(
+            &o,
+            &CalibrateOptions {
+                criterion,
+                threads: 1,
+                ..CalibrateOptions::default()
+            },
+        )
+        .unwrap();
+        let spec = cal.cameras[0].setup.spec;
+        assert!(
+            spec.family.term_structure().is_nested(spec.free),
+            "{criterion:?}: {}",
+            spec.spec_string()
+        );
+        assert!(
+            spec.is_free(1) && !spec.is_free(2),
+            "{}",
+            spec.spec_string()
+        );
+        let (k1, truth) = (
+            cal.cameras[0].camera.params()[4],
+            s.cameras[0].camera.params()[4],
+        );
+        let sd = cal.cameras[0].std[4].unwrap();
+        assert!((k1 - truth).abs() < 3.0 * sd, "k1 {k1} ± {sd} vs {truth}");
+        // Every candidate is nested and scored; the chosen one is the smallest BIC.
+        let scored: Vec<&CandidateScore> = cal
+            .candidates
+            .iter()
+            .filter(|c| c.bic.is_finite())
+            .collect();
+        assert!(scored.len() >= 3 && scored.iter().any(|c| c.chosen));
+        assert!(
+            scored
+                .iter()
+                .all(|c| !c.model.contains("k3") || c.model.contains("k2") || c.model == "brown")
+        );
+        if criterion == Criterion::Bic {
+            let best = scored
+                .iter()
+                .min_by(|a, b| a.bic.total_cmp(&b.bic))
+                .unwrap();
+            assert!(best.chosen, "{}", best.model);
+        }
+    }
+}
+
+#[test]
+fn held_out_views_predict_at_the_noise_level() {
+    let (_, o) = scene(&chessboard(10, RigKind::Mono), 0.0, 3);
+    let options = CalibrateOptions {
+        criterion: Criterion::HeldOut,
+        ..fixed("auto:brown")
+    };
+    let cal = calibrate(&o, &options).unwrap();
+    let full = &cal.candidates[0];
+    assert_eq!(full.model, "brown");
+    let h = full.held_out_rms_px.unwrap();
+    assert!(h < 1e-6, "noise-free held-out RMS {h}");
+    // With noise σ = 0.3 px per coordinate, a held-out view's RMS per point is near √2·σ
+    // (its own pose absorbs 6 of the 108 degrees of freedom); dropping k2 predicts worse.
+    let (_, o) = scene(&chessboard(10, RigKind::Mono), 0.3, 3);
+    let cal = calibrate(&o, &options).unwrap();
+    let rms = |m: &str| {
+        cal.candidates
+            .iter()
+            .find(|c| c.model == m)
+            .and_then(|c| c.held_out_rms_px)
+            .unwrap()
+    };
+    let good = rms("brown:k1,k2,p1,p2");
+    assert!((0.36..0.5).contains(&good), "{good}");
+    assert!(rms("brown:k1,p1,p2") > 1.5 * good);
+}
+
+#[test]
+fn auto_chooses_a_fisheye_family_on_a_wide_lens_and_brown_on_a_narrow_one() {
+    use crate::camera::CameraModel;
+    let truth =
+        crate::camera::Kb4::from_params(&[320.0, 321.0, 641.0, 479.0, 0.05, -0.01, 0.003, -0.0005])
+            .unwrap();
+    let o = crate::camera::wide_check::chessboard_observations(&truth, (1280, 960), 80.0, 10, 3);
+    let cal = calibrate(&o, &fixed("auto")).unwrap();
+    let entry = cal.cameras[0].camera.entry();
+    assert!(entry.wide_angle, "chose {}", entry.name);
+    assert!(cal.notes.iter().any(|n| n.contains("family choice: brown")));
+    let (_, o) = scene(&chessboard(10, RigKind::Mono), 0.3, 3);
+    let cal = calibrate(&without_models(o), &fixed("auto")).unwrap();
+    assert_eq!(cal.cameras[0].camera.entry().name, "brown");
+    let families = cal
+        .candidates
+        .iter()
+        .filter(|c| c.model.contains("(family"))
+        .count();
+    assert_eq!(families, super::family::FAMILIES.len());
+}
+
+#[test]
+fn a_forced_model_holds_the_terms_the_views_do_not_determine() {
+    // A narrow lens: rational's six radial terms are not separable; the forced model holds
+    // the highest ones at 0, names them, and the fit reaches the noise level.
+    let (_, o) = scene(&chessboard(12, RigKind::Mono), 0.3, 2);
+    let cal = calibrate(&o, &fixed("rational")).unwrap();
+    let held: Vec<&String> = cal
+        .warnings
+        .iter()
+        .filter(|w| w.contains("is not determined by these views"))
+        .collect();
+    assert!(!held.is_empty(), "{:?}", cal.warnings);
+    assert!(held.iter().any(|w| w.contains("left.k6")), "{held:?}");
+    assert!(cal.rms_px < 0.5, "{}", cal.rms_px);
+}

@@ -46,7 +46,7 @@ pub mod registry;
 #[cfg(test)]
 mod check;
 #[cfg(test)]
-mod wide_check;
+pub(crate) mod wide_check;
 
 use std::fmt::Debug;
 

@@ -469,7 +469,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "needs the strong-distortion start of issue #11 step 3 (wide-registry): Zhang's K fails on this wide-angle scene"]
     fn noise_free_calibration_recovers_every_parameter() {
         // A wide-angle lens (boards up to 70° off the axis, normalized radius up to 3.4): on
         // a narrow field (≤ 48°) the six radial terms are not separable (the scaled normal
