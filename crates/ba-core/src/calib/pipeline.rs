@@ -611,19 +611,7 @@ impl Run<'_> {
             let start = if self.setups[c].family.entry().wide_angle {
                 super::wide_start::equidistant_start(data, c)?
             } else {
-                // A wide-angle lens fitted with a perspective family (rational on a 140°
-                // field): the equidistant start where the pinhole start fails.
-                match camera_start(data, c) {
-                    Ok(s) => s,
-                    Err(e) => match super::wide_start::equidistant_start(data, c) {
-                        Ok(mut s) => {
-                            s.description =
-                                format!("{} (the pinhole start failed: {e})", s.description);
-                            s
-                        }
-                        Err(_) => return Err(e),
-                    },
-                }
+                camera_start(data, c)?
             };
             let how = start.description.clone();
             self.logger.info(format!("camera \"{}\": {how}", info.name));
