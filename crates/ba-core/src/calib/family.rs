@@ -45,6 +45,8 @@ struct Tried {
     parameters: usize,
     vtv: f64,
     note: Option<String>,
+    /// Why its start or fit failed.
+    error: Option<crate::Error>,
 }
 
 /// `z` of the paired log ratio of the mean squared errors per point, `a` over `b`, over their
@@ -122,6 +124,7 @@ fn try_families(data: &CalibrationData, options: &CalibrateOptions) -> Vec<Tried
                 parameters,
                 vtv,
                 note: None,
+                error: None,
             },
             Ok((parameters, vtv, Err(reason))) => Tried {
                 family,
@@ -129,6 +132,7 @@ fn try_families(data: &CalibrationData, options: &CalibrateOptions) -> Vec<Tried
                 parameters,
                 vtv,
                 note: Some(format!("no held-out score: {reason}")),
+                error: None,
             },
             Err(e) => Tried {
                 family,
@@ -136,6 +140,7 @@ fn try_families(data: &CalibrationData, options: &CalibrateOptions) -> Vec<Tried
                 parameters: 0,
                 vtv: f64::NAN,
                 note: Some(format!("skipped: {e}")),
+                error: Some(e),
             },
         });
     }
@@ -213,7 +218,15 @@ pub fn calibrate_choosing_family(
     options: &CalibrateOptions,
     log: &mut dyn FnMut(LogLevel, &str),
 ) -> Result<Calibrated> {
-    let tried = try_families(&data, options);
+    let mut tried = try_families(&data, options);
+    // Every family failed (bad input such as an unknown `--fix` name, too few views): brown's
+    // error, as without the family choice.
+    if tried.iter().all(|t| t.error.is_some()) {
+        let brown = tried.iter_mut().find(|t| t.family == Family::BROWN);
+        if let Some(e) = brown.and_then(|t| t.error.take()) {
+            return Err(e);
+        }
+    }
     let mut notes = Vec::new();
     for t in &tried {
         notes.push(match (&t.held_out, &t.note) {
