@@ -103,6 +103,34 @@ DELIBERATE: dict[str, str] = {
     "calibrate-thesis-two-plane-json": _VALIDITY,
 }
 
+# Issue #12 item 1 / #11 item 4 (branch `select`): `--model auto` selects among nested
+# candidates by BIC (the per-term reasons, the table of candidates, `model_candidates`), and
+# with no model named in the observations first chooses the family by held-out views (notes).
+_SELECT = ("#12 nested model selection by BIC (k2 before k3, p1 p2 one unit): new per-term "
+           "reasons, the table of candidates (stderr) and `model_candidates` (--json); #11 item "
+           "4 the family choice by held-out views (notes) where no camera names its model")
+for _name in (
+    "calibrate-chessboard", "calibrate-chessboard-json", "calibrate-opencv-left",
+    "calibrate-opencv-stereo", "calibrate-opencv-stereo-text", "calibrate-partly-bad",
+    "calibrate-sim-photogrammetric", "calibrate-stereo", "calibrate-stereo-json",
+    "calibrate-stereo-yaml", "calibrate-thesis-two-plane", "calibrate-thesis-two-plane-json",
+):
+    DELIBERATE[_name] = DELIBERATE[_name] + "; " + _SELECT if _name in DELIBERATE else _SELECT
+DELIBERATE.update({
+    "calibrate-chessboard-yaml": "#12 nested model selection: the calibration file's "
+    "`model_selection` reasons (the same model brown:k1,k2,p1,p2 is selected)",
+    "calibrate-opencv-stereo-auto-brown": "#12 nested model selection by BIC (the default "
+    "criterion; --significance now only for --criterion f-test): left brown:k1,k2,p1,p2 (was "
+    "brown:k1,k3,p1, the k2/k3 swap of the issue), right brown:k1,k2 (was k1,k2,p1,p2), so the "
+    "fx–fy correlation warning's value moves",
+    "reconstruct-own-calibration": "#12 the default calibration of the stereo set it "
+    "reconstructs from changed (left brown:k1,k2,p1,p2, was brown:k1,k3,p1; right brown:k1,k2)",
+    "reconstruct-error-no-covariance": "#12 the default calibration it reconstructs from "
+    "changed (model selection by BIC); the printed ray angles move in the second decimal",
+    "reconstruct-sim-stereo": "#12 the default calibration of the simulated stereo scene: "
+    "the same model, the fit of the selection path (rms_px differs at 1e-12)",
+})
+
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')
 NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 TIME_LINE = re.compile(r"^\s*time \d+\.\d+ s(?::.*)?$")  # "  time 0.014 s: residuals+Jacobians …"
