@@ -39,9 +39,10 @@ pub struct Args {
     /// Write the calibration (`bacal.calibration/1`) here, atomically.
     #[arg(long, short)]
     pub output: Option<PathBuf>,
-    /// Camera model: auto (model selection; the observations' per-camera model, else brown),
-    /// auto:brown, auto:photogrammetric, pinhole, brown, brown:k1,k2,…, photogrammetric,
-    /// photogrammetric:K1,K2,….
+    /// Camera model: auto (the observations' per-camera model, else the family chosen by
+    /// held-out views among brown, kb4, double-sphere, eucm and rational; then the nested
+    /// distortion terms by --criterion), auto:FAMILY, pinhole, brown, brown:k1,k2,…, kb4,
+    /// double-sphere, eucm, rational, photogrammetric, photogrammetric:K1,K2,….
     #[arg(long, default_value = "auto")]
     pub model: String,
     /// Hold parameters constant: `cx,cy,k3`, `left.fx=1000`. Without a value the principal
