@@ -140,16 +140,33 @@ fn wide_kb4() -> Camera {
     .unwrap()
 }
 
-/// Points: the pixel of the output camera maps back, through its projection's ray and the
-/// source model, onto the source pixel (1e-9 px), and a true point's pixel is the output
-/// projection of its ray.
+/// Points, for kb4, double-sphere, eucm and rational: the pixel of the output camera maps
+/// back, through its projection's ray and the source model, onto the source pixel (1e-9 px),
+/// and a true point's pixel is the output projection of its ray.
 #[test]
 fn undistorted_points_are_the_output_projection_of_their_rays() {
     use super::projection::{OutputProjection, to_output};
     use super::{Balance, balanced_new_camera};
-    let cam = wide_kb4();
     let (board, pose) = scene();
-    for projection in OutputProjection::ALL {
+    let others = [
+        ("double-sphere", vec![250.0, 251.0, 321.2, 238.4, -0.2, 0.6]),
+        ("eucm", vec![250.0, 251.0, 321.2, 238.4, 0.6, 1.1]),
+        (
+            "rational",
+            vec![
+                420.0, 422.0, 323.0, 236.5, -0.3, 0.1, 0.0, 0.05, 0.0, 0.0, 1e-4, -2e-4,
+            ],
+        ),
+    ];
+    let mut cameras = vec![wide_kb4()];
+    for (name, p) in others {
+        cameras.push(Camera::from_name_and_params(name, &p, W, H, None).unwrap());
+    }
+    for (cam, projection) in cameras
+        .iter()
+        .flat_map(|c| OutputProjection::ALL.map(|p| (c, p)))
+    {
+        let cam = *cam;
         let new = balanced_new_camera(&cam, W, H, projection, Balance::default(), None).unwrap();
         let k = new.camera.params();
         let mut worst: f64 = 0.0;
@@ -166,7 +183,11 @@ fn undistorted_points_are_the_output_projection_of_their_rays() {
                 worst = worst.max((back - uv).norm());
             }
         }
-        assert!(worst < 1e-9, "{projection:?}: {worst:e} px");
+        assert!(
+            worst < 1e-9,
+            "{} {projection:?}: {worst:e} px",
+            cam.model_name()
+        );
     }
 }
 
