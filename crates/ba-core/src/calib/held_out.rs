@@ -31,6 +31,9 @@ pub const FOLDS: usize = 5;
 /// Fewest used frames for a held-out score.
 pub const MIN_FRAMES: usize = 5;
 
+/// One held-out view's prediction: `(frame, view, e_v, n_v)`.
+pub type ViewScore = (usize, usize, f64, usize);
+
 /// The held-out prediction of one model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeldOut {
@@ -39,7 +42,7 @@ pub struct HeldOut {
     /// Folds used.
     pub folds: usize,
     /// Per held-out view, in frame order: `(frame, view, e_v, n_v)`.
-    pub views: Vec<(usize, usize, f64, usize)>,
+    pub views: Vec<ViewScore>,
 }
 
 impl HeldOut {
@@ -158,7 +161,7 @@ fn fold(
     test: &[usize],
     loss: Loss,
     options: &SolveOptions,
-) -> Result<std::result::Result<Vec<(usize, usize, f64, usize)>, String>> {
+) -> Result<std::result::Result<Vec<ViewScore>, String>> {
     let (train_layout, mut train) = restrict(layout, state, |f| !test.contains(&f));
     // Every camera seen in the fold must be seen in the training frames.
     let seen = |lay: &Layout, c: usize, f: usize| {
@@ -239,7 +242,7 @@ fn fold(
     };
     let models = cameras(data, setups, &train.intrinsics)?;
     let list = residuals(data, &models, &predict_layout, &predicted, &out);
-    let mut per_view: Vec<(usize, usize, f64, usize)> = Vec::new();
+    let mut per_view: Vec<ViewScore> = Vec::new();
     for r in &list {
         match per_view.last_mut() {
             Some(last) if last.0 == r.frame && last.1 == r.view => {

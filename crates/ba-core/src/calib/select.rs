@@ -453,7 +453,7 @@ fn score_search(
             }
         }
     }
-    if !search.evals.get(&current).is_some_and(|e| e.fit.is_some()) {
+    if search.evals.get(&current).is_none_or(|e| e.fit.is_none()) {
         return Err(Error::Numerical(
             "model selection: no candidate model could be fitted".into(),
         ));
