@@ -523,6 +523,35 @@ fn a_rank_deficient_problem_exits_1_without_an_output_file() {
 }
 
 #[test]
+fn a_distortion_term_fixed_at_a_value_keeps_that_value() {
+    // `--fix k3=0.01` holds k3 at 0.01 through every stage (it used to come out as 0).
+    let dir = tempfile::tempdir().unwrap();
+    let obs = fixture("opencv-stereo/left.json");
+    let out_path = dir.path().join("cal.json");
+    for model in ["brown", "auto"] {
+        let out = run(&[
+            "calibrate",
+            s(&obs),
+            "--model",
+            model,
+            "--fix",
+            "k3=0.01",
+            "--output",
+            s(&out_path),
+        ]);
+        assert_eq!(out.status.code(), Some(0), "{model}: {}", stderr(&out));
+        let cal = read_json(&out_path);
+        let camera = &cal["cameras"]["left"];
+        assert_eq!(
+            camera["intrinsics"]["k3"].as_f64(),
+            Some(0.01),
+            "{model}: {camera}"
+        );
+        assert!(camera["std"].get("k3").is_none(), "{model}: {camera}");
+    }
+}
+
+#[test]
 fn usage_errors_exit_2() {
     let obs = fixture("opencv-stereo/left.json");
     for args in [

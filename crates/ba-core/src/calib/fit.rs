@@ -61,11 +61,11 @@ impl CameraSetup {
         }
     }
 
-    /// Puts the values the setup implies into `params`: held-at-zero terms to 0, tied focal
-    /// lengths to their mean.
+    /// Puts the values the setup implies into `params`: held-at-zero terms to 0 (except those
+    /// the user fixed, which keep their value), tied focal lengths to their mean.
     pub fn normalise(&self, params: &mut [f64]) {
         for i in 0..params.len() {
-            if self.spec.holds_at_zero(i) {
+            if self.spec.holds_at_zero(i) && !self.user_fixed.contains(&i) {
                 params[i] = 0.0;
             }
         }
