@@ -3,7 +3,7 @@
 
     python3 scripts/study_stereo_reconstruct.py [--bacal PATH] [--runs N] [--views V]
         [--noise-px S] [--first-seed K] [--bacal-calibrate] [--bacal-model M]
-        [--bacal-calibrate-args ARGS] [--json]
+        [--bacal-calibrate-args ARGS] [--preset chessboard|thesis-two-plane] [--json]
 
 For each seed: `bacal simulate --preset chessboard --rig stereo` (truth known), then
 - OpenCV: calibrateCamera ×2 + stereoCalibrate + undistortPoints + triangulatePoints
@@ -16,6 +16,11 @@ For each seed: `bacal simulate --preset chessboard --rig stereo` (truth known), 
   `--propagate-calibration`;
 - with `--independent`: the same, but the calibration comes from another seed's images (an
   independent calibration of the same rig), so its errors are independent of the points'.
+With `--bacal-calibrate` also the defaults, `bacal calibrate` → `bacal reconstruct` without
+flags (σ0 and the covariance block of the calibration, issue #12), and the pre-#12 default
+(`--sigma-px observations --no-propagate-calibration`). `--preset thesis-two-plane`: seed 001's
+two-photo scene (`bacal simulate --preset thesis-two-plane`, calibrated with
+`--pixel-size 0.001`), bacal's pipelines only, errors against the truth's control points.
 Reported per pipeline, over all seeds: 3-D RMS error against the truth (rig frame) and the mean
 normalised squared error NEES = eᵀ Σ⁻¹ e of bacal's points (3 when the covariances are honest).
 """
@@ -53,14 +58,18 @@ def truth_poses(truth: dict) -> dict:
     return out
 
 
-def errors(points_path: str, truth: dict) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+def errors(points_path: str, truth: dict,
+           target: dict | None = None) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+    """Errors against the truth: chessboard corners (9 columns, 30 mm), or `target`'s points."""
     doc = json.load(open(points_path))
     poses = truth_poses(truth)
     es, covs = [], []
     for p in doc["points"]:
         R, t = poses[p["frame"]]
         i = p["id"]
-        X = R @ np.array([(i % 9) * 30.0, (i // 9) * 30.0, 0.0]) + t
+        local = (np.asarray(target[str(i)], float) if target is not None
+                 else np.array([(i % 9) * 30.0, (i // 9) * 30.0, 0.0]))
+        X = R @ local + t
         es.append(np.asarray(p["xyz"], float) - X)
         c = p.get("cov")
         covs.append(None if c is None else np.array([[c[0], c[1], c[2]], [c[1], c[3], c[4]],
@@ -72,6 +81,7 @@ class Acc:
     def __init__(self):
         self.sq, self.n, self.nees, self.nn = 0.0, 0, 0.0, 0
         self.runs = []
+        self.per_run: list[float] = []
 
     def add(self, es, covs=None):
         sq = sum(float(e @ e) for e in es)
@@ -79,9 +89,10 @@ class Acc:
         self.n += len(es)
         self.runs.append(math.sqrt(sq / len(es)))
         if covs is not None:
-            for e, c in zip(es, covs):
-                self.nees += float(e @ np.linalg.solve(c, e))
-                self.nn += 1
+            run_nees = [float(e @ np.linalg.solve(c, e)) for e, c in zip(es, covs)]
+            self.nees += sum(run_nees)
+            self.nn += len(run_nees)
+            self.per_run.append(sum(run_nees) / len(run_nees))
 
     def add_rms(self, t3: dict):
         self.sq += t3["rms"] ** 2 * t3["count"]
@@ -91,6 +102,8 @@ class Acc:
     def summary(self):
         return {"rms_3d": math.sqrt(self.sq / self.n) if self.n else None, "points": self.n,
                 "mean_nees": self.nees / self.nn if self.nn else None,
+                "median_nees_per_run": (sorted(self.per_run)[len(self.per_run) // 2]
+                                        if self.per_run else None),
                 "runs": len(self.runs)}
 
 
@@ -108,8 +121,11 @@ def main() -> int:
                     help="`bacal calibrate --model` (default: bacal's default, auto)")
     ap.add_argument("--bacal-calibrate-args", default="",
                     help="more `bacal calibrate` arguments, one string (e.g. \"--significance 0.05\")")
+    ap.add_argument("--preset", default="chessboard", choices=["chessboard", "thesis-two-plane"])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.preset == "thesis-two-plane":
+        return thesis(args)
     B = args.bacal
     acc: dict[str, Acc] = {}
 
@@ -168,23 +184,71 @@ def main() -> int:
                 model = ["--model", args.bacal_model] if args.bacal_model else []
                 run([B, "calibrate", cal_obs, "--output", cal_b, "--covariance"] + model
                     + args.bacal_calibrate_args.split())
-                bacal_points(cal_b, ["--sigma-px", "calibration"], "bacal: calibrate → reconstruct")
+                bacal_points(cal_b, ["--sigma-px", "calibration", "--no-propagate-calibration"],
+                             "bacal: calibrate → reconstruct")
                 bacal_points(cal_b, ["--sigma-px", "calibration", "--propagate-calibration"],
                              "bacal: calibrate → reconstruct --propagate-calibration")
+                cal_d = os.path.join(d, "cal_default.json")
+                run([B, "calibrate", cal_obs, "--output", cal_d] + model
+                    + args.bacal_calibrate_args.split())
+                bacal_points(cal_d, [], "bacal: calibrate → reconstruct, both default")
+                bacal_points(cal_d, ["--sigma-px", "observations", "--no-propagate-calibration"],
+                             "bacal: calibrate → reconstruct, pre-#12 default")
             print(f"seed {seed} done", file=sys.stderr)
 
-    out = {"format": "bacal.study-stereo-reconstruct/1", "runs": args.runs, "views": args.views,
-           "noise_px": args.noise_px, "first_seed": args.first_seed, "independent": args.independent,
+    return report(args, acc)
+
+
+def thesis(args) -> int:
+    """bacal's pipelines on seed 001's two-photo scene (module doc)."""
+    B = args.bacal
+    acc: dict[str, Acc] = {}
+    model = ["--model", args.bacal_model] if args.bacal_model else []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.runs):
+            seed = args.first_seed + k
+            d = os.path.join(tmp, str(seed))
+            sim = [B, "simulate", "--preset", "thesis-two-plane", "--noise-px", str(args.noise_px)]
+            run(sim + ["--seed", str(seed), "--out", d])
+            obs, truth = os.path.join(d, "observations.json"), json.load(
+                open(os.path.join(d, "truth.json")))
+            target = next(iter(json.load(open(obs))["targets"].values()))["points"]
+            cal_obs = obs
+            if args.independent:
+                dc = os.path.join(tmp, f"{seed}-cal")
+                run(sim + ["--seed", str(seed + 100000), "--out", dc])
+                cal_obs = os.path.join(dc, "observations.json")
+            cal = os.path.join(d, "cal.json")
+            run([B, "calibrate", cal_obs, "--pixel-size", "0.001", "--output", cal] + model
+                + args.bacal_calibrate_args.split())
+            for name, extra in (("bacal: calibrate → reconstruct, both default", []),
+                                ("bacal: calibrate → reconstruct, pre-#12 default",
+                                 ["--sigma-px", "observations", "--no-propagate-calibration"]),
+                                ("bacal: calibrate → reconstruct --no-propagate-calibration",
+                                 ["--no-propagate-calibration"])):
+                out = os.path.join(d, f"points{len(acc)}.json")
+                run([B, "reconstruct", obs, "--calibration", cal, "--output", out] + extra)
+                es, covs = errors(out, truth, target)
+                acc.setdefault(name, Acc()).add(es, covs)
+            print(f"seed {seed} done", file=sys.stderr)
+    return report(args, acc)
+
+
+def report(args, acc: dict) -> int:
+    out = {"format": "bacal.study-stereo-reconstruct/1", "preset": args.preset, "runs": args.runs,
+           "views": args.views, "noise_px": args.noise_px, "first_seed": args.first_seed,
+           "independent": args.independent,
            "pipelines": {k: v.summary() for k, v in acc.items()}}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"{args.runs} runs, {args.views} views, σ {args.noise_px} px, seeds {args.first_seed}…"
+        print(f"{args.preset}: {args.runs} runs, {args.views} views, σ {args.noise_px} px, seeds {args.first_seed}…"
               f"{args.first_seed + args.runs - 1}{', independent calibration images' if args.independent else ''}")
-        print(f"  {'pipeline':<58} {'3-D RMS (mm)':>13} {'mean NEES':>10}")
+        print(f"  {'pipeline':<58} {'3-D RMS (mm)':>13} {'mean NEES':>10} {'median/seed':>11}")
         for k, v in out["pipelines"].items():
             nees = "—" if v["mean_nees"] is None else f"{v['mean_nees']:.3f}"
-            print(f"  {k:<58} {v['rms_3d']:>13.5f} {nees:>10}")
+            med = "—" if v["median_nees_per_run"] is None else f"{v['median_nees_per_run']:.3f}"
+            print(f"  {k:<58} {v['rms_3d']:>13.5f} {nees:>10} {med:>11}")
     return 0
 
 

@@ -19,7 +19,9 @@ use anyhow::Context;
 use ba_core::Error;
 use ba_core::calib::summary::{summary_json, summary_text};
 use ba_core::calib::text::{self, TextOptions};
-use ba_core::calib::{self, CalibrateOptions, CalibrationData, FixedParam, LogLevel, ModelRequest};
+use ba_core::calib::{
+    self, CalibrateOptions, CalibrationData, FixedParam, LogLevel, ModelRequest, OutlierPolicy,
+};
 use ba_core::io::commit::Outputs;
 use ba_core::io::json::to_pretty_string;
 use ba_core::io::observations;
@@ -53,6 +55,13 @@ pub struct Args {
     /// Robust loss `NAME[:SCALE]` (trivial, huber, soft_l1, cauchy, tukey), scale in units of σ.
     #[arg(long, default_value = "trivial")]
     pub loss: String,
+    /// Gross outliers, found by robust passes (docs/calibration.md): `reject` leaves them out
+    /// of the final fit, `report` names them and keeps them, `keep` skips the screening.
+    #[arg(long, value_name = "POLICY", default_value = "reject")]
+    pub outliers: String,
+    /// An outlier's whitened residual exceeds this many robust σ0.
+    #[arg(long, value_name = "T", default_value_t = 5.0)]
+    pub outlier_threshold: f64,
     /// Plane units per pixel of photogrammetric cameras (default 1: plane units are pixels).
     #[arg(long)]
     pub pixel_size: Option<f64>,
@@ -72,9 +81,13 @@ pub struct Args {
     /// a stereo pair), atomically.
     #[arg(long, value_name = "FILE")]
     pub opencv_yaml: Option<PathBuf>,
-    /// Include the full covariance of the intrinsics and extrinsics in the calibration file.
-    #[arg(long)]
+    /// Include the full covariance of the intrinsics and extrinsics in the calibration file
+    /// (the default; `bacal reconstruct` propagates it).
+    #[arg(long, conflicts_with = "no_covariance")]
     pub covariance: bool,
+    /// Leave the covariance block out of the calibration file.
+    #[arg(long)]
+    pub no_covariance: bool,
     /// Number of worst observations listed.
     #[arg(long, default_value_t = 10)]
     pub worst: usize,
@@ -136,6 +149,8 @@ fn options(args: &Args) -> anyhow::Result<CalibrateOptions> {
         fix,
         fix_aspect: args.fix_aspect,
         loss: Loss::parse(&args.loss).context("--loss")?,
+        outliers: OutlierPolicy::parse(&args.outliers).context("--outliers")?,
+        outlier_threshold: args.outlier_threshold,
         pixel_size: args.pixel_size,
         correlation_warning: args.correlation_warning,
         condition_warning: args.condition_warning,
@@ -231,7 +246,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cal = calib::calibrate_with_log(data, &options, &mut log).map_err(classify)?;
 
     let document = cal
-        .to_json(args.covariance)
+        .to_json(args.covariance || !args.no_covariance)
         .context("preparing the calibration file")?;
     if let Some(slot) = output_slot {
         out::stage(&outputs, slot, to_pretty_string(&document).as_bytes())?;

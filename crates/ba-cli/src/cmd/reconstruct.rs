@@ -35,34 +35,17 @@ use ba_core::io::commit::Outputs;
 use ba_core::io::observations;
 use ba_core::io::{calibration, points};
 use ba_core::reconstruct::report::{ReportSettings, cloud, points_text, report_value};
-use ba_core::reconstruct::{self, ReconstructOptions, Rig, RigCovariance};
+use ba_core::reconstruct::{self, ReconstructOptions, Rig};
 use ba_core::triangulation::{LinearMethod, NEAR_PARALLEL_DEG, TriangulationOptions};
 use summary::print_summary;
 
 use super::outputs as out;
 
 mod summary;
+mod uncertainty;
 
-/// Where the pixel σ comes from.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SigmaArg {
-    /// This many pixels for every view.
-    Px(f64),
-    /// The calibration's σ0 times each view's `sigma_px` (default 1).
-    Calibration,
-}
-
-fn parse_sigma(s: &str) -> Result<SigmaArg, String> {
-    if s == "calibration" {
-        return Ok(SigmaArg::Calibration);
-    }
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(SigmaArg::Px(x)),
-        _ => Err(format!(
-            "`{s}` is neither a number of pixels > 0 nor `calibration`"
-        )),
-    }
-}
+pub use uncertainty::SigmaArg;
+use uncertainty::{CovarianceUse, parse_sigma, rig_covariance, sigma};
 
 fn non_negative(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -94,11 +77,16 @@ pub struct Args {
     /// Also write the points as ASCII PLY here.
     #[arg(long)]
     pub ply: Option<PathBuf>,
-    /// Add the calibration's uncertainty (its `covariance` block) to every point's covariance.
-    #[arg(long)]
+    /// Add the calibration's uncertainty (its `covariance` block) to every point's covariance:
+    /// the default when the calibration has one; with this flag its absence is warned about.
+    #[arg(long, conflicts_with = "no_propagate_calibration")]
     pub propagate_calibration: bool,
-    /// Pixel σ: a number of pixels for every view, or `calibration` for the calibration's σ0
-    /// times each view's `sigma_px` (default: each view's `sigma_px`, else 1 px).
+    /// Leave the calibration's uncertainty out: the point covariances hold the pixel noise only.
+    #[arg(long)]
+    pub no_propagate_calibration: bool,
+    /// Pixel σ: a number of pixels for every view, `calibration` for the calibration's σ0
+    /// times each view's `sigma_px`, `observations` for each view's `sigma_px` (else 1 px).
+    /// Default: `calibration` when the calibration has a `sigma0`, else `observations`.
     #[arg(long, value_parser = parse_sigma)]
     pub sigma_px: Option<SigmaArg>,
     /// The linear estimate refined by least squares.
@@ -113,83 +101,6 @@ pub struct Args {
     /// Print a `bacal.reconstruct-report/1` document on stdout.
     #[arg(long)]
     pub json: bool,
-}
-
-/// How the covariance was formed, for the report.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) enum CovarianceUse {
-    NotRequested,
-    Propagated,
-    Absent,
-}
-
-impl CovarianceUse {
-    fn name(self) -> &'static str {
-        match self {
-            CovarianceUse::NotRequested => "not requested",
-            CovarianceUse::Propagated => "propagated",
-            CovarianceUse::Absent => "absent",
-        }
-    }
-}
-
-/// Where σ comes from: (a σ for every view, the scale of each view's σ, the report's source).
-fn sigma(
-    args: &Args,
-    cal: &calibration::Calibration,
-) -> anyhow::Result<(Option<f64>, f64, &'static str)> {
-    Ok(match args.sigma_px {
-        None => (None, 1.0, "observations"),
-        Some(SigmaArg::Px(x)) => (Some(x), 1.0, "flag"),
-        Some(SigmaArg::Calibration) => {
-            let s0 = cal.sigma0.with_context(|| {
-                format!(
-                    "--sigma-px calibration: {} has no `sigma0`",
-                    args.calibration.display()
-                )
-            })?;
-            if !(s0.is_finite() && s0 > 0.0) {
-                anyhow::bail!(
-                    "--sigma-px calibration: {} has sigma0 = {s0}, not a positive number",
-                    args.calibration.display()
-                );
-            }
-            (None, s0, "calibration")
-        }
-    })
-}
-
-/// The calibration's covariance as `--propagate-calibration` asks (warnings on stderr), how it
-/// was used and the parameters it lacks.
-fn rig_covariance(
-    args: &Args,
-    cal: &calibration::Calibration,
-    rig: &Rig,
-) -> anyhow::Result<(Option<RigCovariance>, CovarianceUse, Vec<String>)> {
-    if !args.propagate_calibration {
-        return Ok((None, CovarianceUse::NotRequested, Vec::new()));
-    }
-    match RigCovariance::from_calibration(cal, rig)
-        .with_context(|| format!("in calibration {}", args.calibration.display()))?
-    {
-        Some(c) => {
-            let unlisted = c.unlisted.clone();
-            if !c.unlisted.is_empty() {
-                eprintln!(
-                    "bacal reconstruct: warning: the calibration covariance lacks {} (neither listed nor fixed); they are held exact, which understates the uncertainty",
-                    c.unlisted.join(", ")
-                );
-            }
-            Ok((Some(c), CovarianceUse::Propagated, unlisted))
-        }
-        None => {
-            eprintln!(
-                "bacal reconstruct: warning: --propagate-calibration: {} has no `covariance` block, so the calibration's uncertainty is NOT included; the point covariances hold the pixel noise only (write one with `bacal calibrate --covariance`)",
-                args.calibration.display()
-            );
-            Ok((None, CovarianceUse::Absent, Vec::new()))
-        }
-    }
 }
 
 /// Runs `bacal reconstruct`.

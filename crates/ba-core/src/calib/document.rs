@@ -2,7 +2,8 @@
 //! [`crate::io::calibration`]), with added fields (readers ignore them):
 //! - top level: `"condition_number"`, `"rank"`, `"redundancy"`, `"model_selection"` (one entry
 //!   per tested term: `parameter`, `action` removed/kept, `reason`, `t`, `F`, `p`) and
-//!   `"excluded_views"` (`frame`, `view`, `camera`, `reason`);
+//!   `"excluded_views"` (`frame`, `view`, `camera`, `reason`) and `"outliers"` (see
+//!   [`Calibrated::outliers_json`]);
 //! - per camera: `"initialisation"`, and for a non-reference camera `"baseline"` and
 //!   `"rotation_deg"` (`{"value", "std"}`) and `"rig_from_camera_std"` (σ of `[ω (rad), v]`);
 //! - per frame: `"rig_from_target_std"` (σ of `[ω (rad), v]`).
@@ -138,6 +139,7 @@ impl Calibrated {
             })
             .collect();
         map.insert("excluded_views".into(), Value::Array(excluded));
+        map.insert("outliers".into(), self.outliers_json());
         if let Some(Value::Object(cams)) = map.get_mut("cameras") {
             for c in &self.cameras {
                 let Some(Value::Object(m)) = cams.get_mut(&c.name) else {
@@ -177,6 +179,38 @@ impl Calibrated {
             }
         }
         Ok(root)
+    }
+
+    /// The outlier screening as JSON (`docs/FORMATS.md`): `policy` (`reject`, `report`,
+    /// `keep`), `threshold` (in units of the robust σ0), `robust_sigma0` (`null` when the
+    /// screening did not run), `count` and `list`, one entry per outlier: `frame` (id),
+    /// `view`, `camera` (name), `id`, `residual_px` (`[u, v]` at the robust fit), `norm_px`
+    /// and `normalised` (`|r|/σ_px` over the robust σ0).
+    pub fn outliers_json(&self) -> Value {
+        let finite = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+        let o = &self.outliers;
+        let list: Vec<Value> = o
+            .outliers
+            .iter()
+            .map(|x| {
+                json!({
+                    "frame": self.data.frames[x.frame].id,
+                    "view": x.view,
+                    "camera": self.data.cameras[x.camera].name,
+                    "id": x.id,
+                    "residual_px": [finite(x.residual_px.x), finite(x.residual_px.y)],
+                    "norm_px": finite(x.residual_px.norm()),
+                    "normalised": finite(x.normalised),
+                })
+            })
+            .collect();
+        json!({
+            "policy": o.policy.name(),
+            "threshold": finite(o.threshold),
+            "robust_sigma0": o.robust_sigma0.map_or(Value::Null, finite),
+            "count": list.len(),
+            "list": list,
+        })
     }
 
     /// The model-selection steps as a JSON array.

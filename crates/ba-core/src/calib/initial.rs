@@ -7,6 +7,12 @@
 //! that `K`. Distortion starts at zero. A view that cannot be initialised is excluded with a
 //! warning naming it; a camera with no usable view is an error naming it.
 //!
+//! Gross errors (a corner hundreds of pixels off) would spoil a view's homography and with it
+//! Zhang's `K`: before the linear estimate, each planar view's points whose homography
+//! transfer error `e_i = ‖H(x_i) − u_i‖` exceeds `max(GROSS_FACTOR · median e, GROSS_MIN_PX)`
+//! are left out of it, worst first with a refit after each (at most a third of the view).
+//! They stay in the data: the fit's outlier screening ([`super::outliers`]) names them.
+//!
 //! `K` becomes the model's parameters:
 //! ```text
 //! pinhole / brown:  fx = K₁₁, fy = K₂₂, cx = K₁₃, cy = K₂₃, distortion 0
@@ -15,7 +21,7 @@
 //! with `s` the pixel size (plane units per pixel), the inverse of the model's pixel mapping
 //! (see [`crate::camera::photogrammetric`]).
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector2, Vector3};
 
 use super::data::CalibrationData;
 use super::model::Family;
@@ -39,18 +45,29 @@ pub struct CameraStart {
 pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart> {
     let info = &data.cameras[camera];
     let mut keys = Vec::new();
-    let mut views = Vec::new();
+    let mut cleaned = Vec::new();
     for (f, frame) in data.frames.iter().enumerate() {
         for (v, view) in frame.views.iter().enumerate() {
             if view.camera == camera {
                 keys.push((f, v));
-                views.push(TargetView {
-                    points: &view.points,
-                    pixels: &view.pixels,
-                });
+                cleaned.push(without_gross_errors(&view.points, &view.pixels));
             }
         }
     }
+    let views: Vec<TargetView<'_>> = keys
+        .iter()
+        .zip(&cleaned)
+        .map(|(&(f, v), c)| {
+            let view = &data.frames[f].views[v];
+            match c {
+                Some((points, pixels)) => TargetView { points, pixels },
+                None => TargetView {
+                    points: &view.points,
+                    pixels: &view.pixels,
+                },
+            }
+        })
+        .collect();
     if views.is_empty() {
         return Err(Error::Invalid(format!(
             "camera \"{}\" has no views of a target",
@@ -84,6 +101,56 @@ pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart
         k: init.k,
         description: describe_source(&init.source),
         views,
+    })
+}
+
+/// A transfer error above this many times the view's median is a gross error (module doc).
+pub const GROSS_FACTOR: f64 = 10.0;
+
+/// ... and above this many pixels.
+pub const GROSS_MIN_PX: f64 = 3.0;
+
+/// A planar view's points and pixels without its gross errors (module doc); `None` when it has
+/// none, is not planar or has no homography.
+#[allow(clippy::type_complexity)]
+fn without_gross_errors(
+    points: &[Vector3<f64>],
+    pixels: &[Vector2<f64>],
+) -> Option<(Vec<Vector3<f64>>, Vec<Vector2<f64>>)> {
+    if points.len() < 8 || planarity::spread(points).shape() == planarity::Shape::Volume {
+        return None;
+    }
+    let fit = planarity::fit_plane(points, "target points").ok()?;
+    let mut keep: Vec<usize> = (0..points.len()).collect();
+    while 3 * keep.len() > 2 * points.len() {
+        let plane: Vec<Vector2<f64>> = keep.iter().map(|&i| fit.points[i]).collect();
+        let image: Vec<Vector2<f64>> = keep.iter().map(|&i| pixels[i]).collect();
+        let h = homography::estimate(&plane, &image).ok()?;
+        let errors: Vec<f64> = plane
+            .iter()
+            .zip(&image)
+            .map(|(x, u)| {
+                let y = h * x.push(1.0);
+                (y.xy() / y.z - u).norm()
+            })
+            .collect();
+        let mut sorted = errors.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let (worst, e) = errors
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))?;
+        if !(*e > (GROSS_FACTOR * median).max(GROSS_MIN_PX)) {
+            break;
+        }
+        keep.remove(worst);
+    }
+    (keep.len() < points.len()).then(|| {
+        (
+            keep.iter().map(|&i| points[i]).collect(),
+            keep.iter().map(|&i| pixels[i]).collect(),
+        )
     })
 }
 

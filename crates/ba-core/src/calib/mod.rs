@@ -8,6 +8,8 @@
 //!      rig_from_camera by a robust average over shared frames                        [rig]
 //!   3. the joint self-calibrating bundle adjustment: intrinsics per camera, rig_from_camera
 //!      per non-reference camera, rig_from_target per frame (Schur-eliminated)         [fit]
+//!   3b. gross outliers: robust (Cauchy) passes name them; by default the plain fit is
+//!      redone without them                                                           [outliers]
 //!   4. --model auto: backward elimination of distortion terms with an F test         [select]
 //!   5. σ0, σ of every parameter, correlations, condition number, rank, RMS per view and
 //!      camera, worst observations, baselines with σ                                  [quality]
@@ -23,6 +25,7 @@ pub mod ftest;
 pub(crate) mod initial;
 pub mod model;
 pub mod opencv_yaml;
+pub mod outliers;
 pub(crate) mod quality;
 pub(crate) mod residual;
 pub(crate) mod rig;
@@ -40,6 +43,7 @@ mod tests;
 pub use data::CalibrationData;
 pub use fit::{CameraSetup, Layout};
 pub use model::{Family, FixedParam, ModelRequest, ModelSpec};
+pub use outliers::{Outlier, OutlierPolicy, OutlierReport};
 pub use pipeline::{
     CalibrateOptions, Calibrated, CameraResult, ExcludedView, FrameResult, LogLevel, Totals,
     ViewStat, calibrate, calibrate_with_log,

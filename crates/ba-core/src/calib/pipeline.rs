@@ -11,6 +11,7 @@ use super::data::CalibrationData;
 use super::fit::{CameraSetup, FitOutcome, FitState, Layout, fit, solve_options};
 use super::initial::{camera_start, image_centre, params_from_k};
 use super::model::{Family, FixedParam, ModelRequest, ModelSpec};
+use super::outliers::{self, OutlierPolicy, OutlierReport};
 use super::quality::{ObservationResidual, Quality, assess, baseline_and_rotation, rms_of};
 use super::rig::place_cameras;
 use super::select::{SelectionOptions, SelectionStep, select};
@@ -44,6 +45,11 @@ pub struct CalibrateOptions {
     /// A view whose RMS exceeds `outlier_view_factor ×` the overall RMS is warned about
     /// (default 2.5).
     pub outlier_view_factor: f64,
+    /// What to do with gross outliers (`--outliers`, default reject; see [`super::outliers`]).
+    pub outliers: OutlierPolicy,
+    /// An observation whose whitened residual exceeds `outlier_threshold ×` the robust σ0 is
+    /// an outlier (default 5).
+    pub outlier_threshold: f64,
     /// Iteration limit of each solve (default 200).
     pub max_iterations: usize,
     /// Worker threads of the engine (0: all cores).
@@ -63,6 +69,8 @@ impl Default for CalibrateOptions {
             significance: 0.01,
             redundant_correlation: 0.99,
             outlier_view_factor: 2.5,
+            outliers: OutlierPolicy::default(),
+            outlier_threshold: 5.0,
             max_iterations: 200,
             threads: 0,
         }
@@ -100,6 +108,7 @@ impl CalibrateOptions {
                 self.condition_warning,
             ),
             ("the outlier view factor", self.outlier_view_factor),
+            ("the outlier threshold", self.outlier_threshold),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Invalid(format!(
@@ -238,6 +247,8 @@ pub struct Calibrated {
     pub selection: Vec<SelectionStep>,
     /// Views left out.
     pub excluded: Vec<ExcludedView>,
+    /// The gross outliers found, and what was done with them.
+    pub outliers: OutlierReport,
     /// Warnings (also sent to the log).
     pub warnings: Vec<String>,
     /// Notes about the decisions taken (also sent to the log).
@@ -435,6 +446,19 @@ fn add_totals(totals: &mut Totals, report: &SolveReport) {
     t.other += r.other;
 }
 
+/// The loss of the stages before the final fit: a redescending loss (Tukey) gives no weight
+/// to the residuals of a linear start several σ off, so those stages use the Cauchy loss of
+/// the same scale, and the final fit starts from their solution.
+fn staging_loss(loss: Loss) -> Loss {
+    match loss.kind {
+        LossKind::Tukey => Loss {
+            kind: LossKind::Cauchy,
+            ..loss
+        },
+        _ => loss,
+    }
+}
+
 /// The setups with every distortion term held at 0 (the first stage of a fit).
 fn without_distortion(setups: &[CameraSetup]) -> Vec<CameraSetup> {
     setups
@@ -486,6 +510,11 @@ pub fn calibrate_with_log(
         setups,
         auto,
         totals: Totals::default(),
+        outliers: OutlierReport {
+            policy: options.outliers,
+            threshold: options.outlier_threshold,
+            ..OutlierReport::default()
+        },
         t0,
     };
     let loss = options.loss;
@@ -499,8 +528,10 @@ pub fn calibrate_with_log(
     let mut start = run.initialise(&fixed_values)?;
     let rig_from_camera = run.initial_rig(&mut start)?;
     let (layout, mut state) = run.joint_layout(&start.view_pose, rig_from_camera, start.intrinsics);
+    run.screen_outliers(&layout, &mut state);
     let mut selection = Vec::new();
     let current = run.joint_fit(&layout, &mut state, &mut selection)?;
+    let current = run.final_loss_fit(&layout, &mut state, current)?;
     let current = run.select_model(&layout, &mut state, current, &mut selection)?;
     run.finish(
         layout,
@@ -523,6 +554,7 @@ struct Run<'a> {
     auto: Vec<bool>,
     sopt: SolveOptions,
     totals: Totals,
+    outliers: OutlierReport,
     t0: Instant,
 }
 
@@ -704,7 +736,11 @@ impl Run<'_> {
             rig_from_camera: vec![Pose::identity(); n_cams],
             poses,
         };
-        let (loss, sopt, totals) = (self.options.loss, &self.sopt, &mut self.totals);
+        let (loss, sopt, totals) = (
+            staging_loss(self.options.loss),
+            &self.sopt,
+            &mut self.totals,
+        );
         let staged = fit(
             data,
             &without_distortion(&self.setups),
@@ -800,7 +836,8 @@ impl Run<'_> {
         state: &mut FitState,
         selection: &mut Vec<SelectionStep>,
     ) -> Result<FitOutcome> {
-        let (data, loss, n_cams) = (&self.data, self.options.loss, self.data.cameras.len());
+        let (data, n_cams) = (&self.data, self.data.cameras.len());
+        let loss = staging_loss(self.options.loss);
         if n_cams == 1 {
             let first = fit(
                 data,
@@ -880,6 +917,93 @@ impl Run<'_> {
             self.totals.initial_rms_px = current.report.initial_rms;
         }
         Ok(current)
+    }
+
+    /// 3b. The outlier screening of [`super::outliers`] (not with `keep`): robust passes from
+    ///     the linear start. With `reject` and outliers found, they leave the data and the joint
+    ///     fit starts from the robust solution; otherwise nothing changes (a failed screening
+    ///     is warned about).
+    fn screen_outliers(&mut self, layout: &Layout, state: &mut FitState) {
+        let policy = self.options.outliers;
+        if policy == OutlierPolicy::Keep {
+            return;
+        }
+        let first = without_distortion(&self.setups);
+        let screened = outliers::screen(
+            &self.data,
+            &self.setups,
+            (self.data.cameras.len() == 1).then_some(first.as_slice()),
+            layout,
+            state,
+            &self.sopt,
+            self.options.outlier_threshold,
+        );
+        match screened {
+            Ok(found) => {
+                for r in &found.reports {
+                    add_totals(&mut self.totals, r);
+                }
+                self.log_outliers(&found.outliers, found.robust_sigma0);
+                self.outliers.robust_sigma0 = Some(found.robust_sigma0);
+                if policy == OutlierPolicy::Reject && !found.outliers.is_empty() {
+                    self.data = outliers::without(&self.data, &found.outliers);
+                    *state = found.state;
+                }
+                self.outliers.outliers = found.outliers;
+            }
+            Err(e) => self.logger.warn(format!(
+                "the outlier screening failed ({e}); every observation is used"
+            )),
+        }
+    }
+
+    /// 4b. A redescending loss staged by [`staging_loss`] gets its final fit, from the staged
+    ///     solution.
+    fn final_loss_fit(
+        &mut self,
+        layout: &Layout,
+        state: &mut FitState,
+        current: FitOutcome,
+    ) -> Result<FitOutcome> {
+        if staging_loss(self.options.loss) == self.options.loss {
+            return Ok(current);
+        }
+        let out = fit(
+            &self.data,
+            &self.setups,
+            layout,
+            state,
+            self.options.loss,
+            &self.sopt,
+        )?;
+        add_totals(&mut self.totals, &out.report);
+        Ok(out)
+    }
+
+    /// The screening's note (none found) or warning (the outliers, by frame, camera and id).
+    fn log_outliers(&mut self, found: &[outliers::Outlier], robust_sigma0: f64) {
+        let t = self.options.outlier_threshold;
+        if found.is_empty() {
+            self.logger.info(format!(
+                "outliers: none (no whitened residual above {t} × the robust σ0 {robust_sigma0:.4})"
+            ));
+            return;
+        }
+        let list: Vec<String> = found
+            .iter()
+            .map(|o| outliers::describe(&self.data, o))
+            .collect();
+        self.logger.warn(format!(
+            "{} outlier observation{} (whitened residual above {t} × the robust σ0 \
+             {robust_sigma0:.4}), {}: {}",
+            found.len(),
+            if found.len() == 1 { "" } else { "s" },
+            match self.options.outliers {
+                OutlierPolicy::Reject => "left out of the fit",
+                _ => "kept in the fit (--outliers report)",
+            },
+            list.join("; ")
+        ));
     }
 
     /// 5. Model selection on the cameras that select their model (see [`super::select`]).
@@ -969,6 +1093,7 @@ impl Run<'_> {
             quality,
             selection,
             excluded,
+            outliers: self.outliers,
             warnings: Vec::new(),
             notes: Vec::new(),
             report,

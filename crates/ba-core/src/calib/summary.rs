@@ -165,6 +165,7 @@ fn details_text(s: &mut String, cal: &Calibrated, worst: usize) {
             d.frames[v.frame].id, v.view, d.cameras[v.camera].name, v.points, v.rms_px
         );
     }
+    outliers_text(s, cal);
     if worst > 0 {
         let _ = writeln!(s, "\nworst observations:");
         for w in cal.worst(worst) {
@@ -182,6 +183,39 @@ fn details_text(s: &mut String, cal: &Calibrated, worst: usize) {
     }
     if !cal.warnings.is_empty() {
         let _ = writeln!(s, "\n{} warning(s), listed above.", cal.warnings.len());
+    }
+}
+
+/// The outliers of the screening, one line each.
+fn outliers_text(s: &mut String, cal: &Calibrated) {
+    let o = &cal.outliers;
+    if o.outliers.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\noutliers ({}, above {} × the robust σ0 {:.4}): {}",
+        match o.policy {
+            super::OutlierPolicy::Reject => "left out of the fit",
+            _ => "kept in the fit",
+        },
+        o.threshold,
+        o.robust_sigma0.unwrap_or(f64::NAN),
+        o.outliers.len()
+    );
+    let d = &cal.data;
+    for w in &o.outliers {
+        let _ = writeln!(
+            s,
+            "  frame {:<8} view {} camera {:<12} id {:>5}  residual ({:+.4}, {:+.4}) |r| = {:.4} px",
+            d.frames[w.frame].id,
+            w.view,
+            d.cameras[w.camera].name,
+            w.id,
+            w.residual_px.x,
+            w.residual_px.y,
+            w.residual_px.norm()
+        );
     }
 }
 
@@ -303,6 +337,7 @@ pub fn summary_json(cal: &Calibrated, worst: usize) -> Value {
         "views": views,
         "worst": worst_list,
         "excluded_views": excluded,
+        "outliers": cal.outliers_json(),
         "warnings": cal.warnings,
         "notes": cal.notes,
     });

@@ -483,12 +483,17 @@ fn huber_loss_resists_outliers() {
             p.uv_px.x += 30.0;
         }
     }
-    let plain = calibrate(&o, &fixed("brown")).unwrap();
+    // The loss alone: no outlier screening (`--outliers keep`).
+    let keep = CalibrateOptions {
+        outliers: OutlierPolicy::Keep,
+        ..fixed("brown")
+    };
+    let plain = calibrate(&o, &keep).unwrap();
     let robust = calibrate(
         &o,
         &CalibrateOptions {
             loss: crate::solver::Loss::parse("huber:1").unwrap(),
-            ..fixed("brown")
+            ..keep
         },
     )
     .unwrap();
@@ -503,6 +508,120 @@ fn huber_loss_resists_outliers() {
     // The worst observations are the outliers.
     let worst = robust.worst(3);
     assert!(worst[0].residual_px.norm() > 20.0);
+}
+
+/// Moves the observations `k` with `pick(k)` by `(du, dv)` of `size(k)` pixels in a direction
+/// that turns with `k`; returns `(frame, view, id)` of the moved ones.
+fn move_points(
+    o: &mut Observations,
+    pick: impl Fn(usize) -> bool,
+    size: impl Fn(usize) -> f64,
+) -> Vec<(usize, usize, u32)> {
+    let mut moved = Vec::new();
+    let mut k = 0;
+    for (f, frame) in o.frames.iter_mut().enumerate() {
+        for (v, view) in frame.views.iter_mut().enumerate() {
+            for p in view.points.iter_mut() {
+                if pick(k) {
+                    let a = 2.399 * k as f64; // the golden angle: directions spread evenly
+                    p.uv_px += nalgebra::Vector2::new(a.cos(), a.sin()) * size(k);
+                    moved.push((f, v, p.id.0));
+                }
+                k += 1;
+            }
+        }
+    }
+    moved
+}
+
+/// `max_i |θ_i − θ_ref,i| / σ_ref,i` over the free intrinsics of camera 0.
+fn deviation_in_sigma(cal: &Calibrated, reference: &Calibrated) -> f64 {
+    let (a, b) = (
+        cal.cameras[0].camera.params(),
+        reference.cameras[0].camera.params(),
+    );
+    reference.cameras[0]
+        .std
+        .iter()
+        .enumerate()
+        .filter_map(|(i, sd)| sd.map(|sd| (a[i] - b[i]).abs() / sd))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn gross_outliers_are_named_and_leave_the_default_fit_where_the_clean_fit_is() {
+    let (_, clean) = scene(&chessboard(12, RigKind::Mono), 0.5, 17);
+    let keep = CalibrateOptions {
+        outliers: OutlierPolicy::Keep,
+        ..fixed("brown")
+    };
+    let reference = calibrate(&clean, &keep).unwrap();
+    // On clean data the default names nothing and is the plain fit, to the last bit.
+    let default = calibrate(&clean, &fixed("brown")).unwrap();
+    assert!(default.outliers.outliers.is_empty());
+    assert_eq!(
+        default.cameras[0].camera.params(),
+        reference.cameras[0].camera.params()
+    );
+    let s0 = default.outliers.robust_sigma0.unwrap();
+    assert!((s0 - 0.5).abs() < 0.05, "robust σ0 {s0} for σ = 0.5 px");
+
+    // 5 % of the corners moved by 30–100 px.
+    let mut gross = clean.clone();
+    let moved = move_points(&mut gross, |k| k % 20 == 3, |k| 30.0 + (k % 71) as f64);
+    let cal = calibrate(&gross, &fixed("brown")).unwrap();
+    let found: Vec<(usize, usize, u32)> = cal
+        .outliers
+        .outliers
+        .iter()
+        .map(|o| (o.frame, o.view, o.id))
+        .collect();
+    assert_eq!(found, moved);
+    let dev = deviation_in_sigma(&cal, &reference);
+    assert!(dev < 2.0, "{dev} σ from the clean fit");
+    assert_eq!(cal.data.num_points(), clean_points(&clean) - moved.len());
+    // Without the screening the same data moves the fit by many σ.
+    let plain = calibrate(&gross, &keep).unwrap();
+    assert!(deviation_in_sigma(&plain, &reference) > 10.0);
+
+    // One corner 700 px off: named, and no effect.
+    let mut single = clean.clone();
+    let moved = move_points(&mut single, |k| k == 100, |_| 700.0);
+    let cal = calibrate(&single, &fixed("brown")).unwrap();
+    assert_eq!(cal.outliers.outliers.len(), 1);
+    assert_eq!(
+        (cal.outliers.outliers[0].frame, cal.outliers.outliers[0].id),
+        (moved[0].0, moved[0].2)
+    );
+    let dev = deviation_in_sigma(&cal, &reference);
+    assert!(dev < 0.25, "{dev} σ from the clean fit");
+}
+
+fn clean_points(o: &Observations) -> usize {
+    o.frames
+        .iter()
+        .flat_map(|f| &f.views)
+        .map(|v| v.points.len())
+        .sum()
+}
+
+#[test]
+fn tukey_converges_on_clean_data_to_the_plain_fit() {
+    let (_, o) = scene(&chessboard(12, RigKind::Mono), 0.5, 23);
+    let plain = calibrate(&o, &fixed("brown")).unwrap();
+    for policy in [OutlierPolicy::Reject, OutlierPolicy::Keep] {
+        let tukey = calibrate(
+            &o,
+            &CalibrateOptions {
+                loss: crate::solver::Loss::parse("tukey").unwrap(),
+                outliers: policy,
+                ..fixed("brown")
+            },
+        )
+        .unwrap();
+        let dev = deviation_in_sigma(&tukey, &plain);
+        assert!(dev < 0.5, "{dev} σ from the plain fit ({policy:?})");
+    }
 }
 
 #[test]

@@ -76,6 +76,11 @@ impl Loss {
         scale: 1.0,
     };
 
+    /// The default scale of `tukey`: Tukey's biweight constant (95 % efficiency on Gaussian
+    /// residuals). With a scale of 1 a redescending loss gives no weight to 61 % of Gaussian
+    /// 2-D residuals (`P(χ²₂ > 1) = e^{−1/2}`).
+    pub const TUKEY_SCALE: f64 = 4.685;
+
     /// A loss of `kind` with scale `scale`; the scale must be finite and positive.
     pub fn try_new(kind: LossKind, scale: f64) -> Result<Self> {
         if !(scale.is_finite() && scale > 0.0) {
@@ -87,7 +92,7 @@ impl Loss {
     }
 
     /// Parses `name` or `name:scale` (`huber:1`, `cauchy:2.5`, `trivial`); the scale defaults
-    /// to 1.
+    /// to 1, and to [`Loss::TUKEY_SCALE`] for `tukey`.
     pub fn parse(text: &str) -> Result<Self> {
         let (name, scale) = match text.split_once(':') {
             Some((n, s)) => {
@@ -97,9 +102,9 @@ impl Loss {
                         format!("scale `{s}` is not a number"),
                     )
                 })?;
-                (n.trim(), scale)
+                (n.trim(), Some(scale))
             }
-            None => (text.trim(), 1.0),
+            None => (text.trim(), None),
         };
         let kind = match name.to_ascii_lowercase().replace('-', "_").as_str() {
             "trivial" | "none" | "l2" => LossKind::Trivial,
@@ -112,6 +117,11 @@ impl Loss {
                     "unknown loss `{name}` (expected trivial, huber, soft_l1, cauchy or tukey)"
                 )));
             }
+        };
+        let scale = match (scale, kind) {
+            (Some(scale), _) => scale,
+            (None, LossKind::Tukey) => Loss::TUKEY_SCALE,
+            (None, _) => 1.0,
         };
         Loss::try_new(kind, scale)
     }
@@ -308,6 +318,10 @@ mod tests {
     fn parse_names_and_scales() {
         assert_eq!(Loss::parse("huber:1").unwrap().kind, LossKind::Huber);
         assert_eq!(Loss::parse("cauchy:2.5").unwrap().scale, 2.5);
+        assert_eq!(Loss::parse("huber").unwrap().scale, 1.0);
+        assert_eq!(Loss::parse("tukey").unwrap().scale, Loss::TUKEY_SCALE);
+        assert_eq!(Loss::parse("tukey:2").unwrap().scale, 2.0);
+        assert!(Loss::parse("tukey:nan").is_err());
         assert_eq!(Loss::parse("soft-l1").unwrap().kind, LossKind::SoftL1);
         assert!(Loss::parse("huber:-1").is_err());
         assert!(Loss::parse("bogus").is_err());

@@ -44,9 +44,7 @@ pub(super) fn print_summary(
         _ => "each view's sigma_px (default 1 px)".to_owned(),
     };
     let cov = match covariance_use {
-        CovarianceUse::NotRequested => {
-            "pixel noise only (--propagate-calibration adds the calibration's)"
-        }
+        CovarianceUse::NotRequested => "pixel noise only (--no-propagate-calibration)",
         CovarianceUse::Propagated => "pixel noise + the calibration's covariance",
         CovarianceUse::Absent => "pixel noise only: the calibration has no covariance block",
     };
