@@ -3,7 +3,8 @@
 
     python3 scripts/study_stereo_reconstruct.py [--bacal PATH] [--runs N] [--views V]
         [--noise-px S] [--first-seed K] [--bacal-calibrate] [--bacal-model M]
-        [--bacal-calibrate-args ARGS] [--preset chessboard|thesis-two-plane] [--json]
+        [--bacal-calibrate-args ARGS] [--preset chessboard|thesis-two-plane] [--no-opencv]
+        [--json]
 
 For each seed: `bacal simulate --preset chessboard --rig stereo` (truth known), then
 - OpenCV: calibrateCamera ×2 + stereoCalibrate + undistortPoints + triangulatePoints
@@ -104,6 +105,7 @@ class Acc:
                 "mean_nees": self.nees / self.nn if self.nn else None,
                 "median_nees_per_run": (sorted(self.per_run)[len(self.per_run) // 2]
                                         if self.per_run else None),
+                "nees_per_run": [round(x, 3) for x in self.per_run],
                 "runs": len(self.runs)}
 
 
@@ -121,6 +123,8 @@ def main() -> int:
                     help="`bacal calibrate --model` (default: bacal's default, auto)")
     ap.add_argument("--bacal-calibrate-args", default="",
                     help="more `bacal calibrate` arguments, one string (e.g. \"--significance 0.05\")")
+    ap.add_argument("--no-opencv", action="store_true",
+                    help="bacal's pipelines only (no OpenCV calibration or triangulation)")
     ap.add_argument("--preset", default="chessboard", choices=["chessboard", "thesis-two-plane"])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
@@ -154,7 +158,9 @@ def main() -> int:
 
             cal_cv = os.path.join(d, "cal_cv.json")
             cmp = [sys.executable, os.path.join(HERE, "compare_opencv_stereo.py")]
-            if args.independent:
+            if args.no_opencv:
+                pass
+            elif args.independent:
                 run(cmp + [cal_obs, "--write-calibration", cal_cv, "--json"])
                 rep = json.loads(run(cmp + [obs, "--truth", truth_path, "--triangulate-with", cal_cv,
                                             "--json"]).stdout)
@@ -163,11 +169,12 @@ def main() -> int:
                 rep = json.loads(run(cmp + [obs, "--truth", truth_path, "--write-calibration", cal_cv,
                                             "--json"]).stdout)
                 t3 = rep["triangulation"]["truth_3d"]
-            A("opencv: stereoCalibrate → triangulatePoints").add_rms(t3)
-            gt = json.loads(run(cmp + [obs, "--truth", truth_path, "--triangulate-with", cal_truth,
-                                       "--json"]).stdout)
-            A("opencv: true calibration → triangulatePoints").add_rms(
-                gt["triangulation_given_calibration"]["truth_3d"])
+            if not args.no_opencv:
+                A("opencv: stereoCalibrate → triangulatePoints").add_rms(t3)
+                gt = json.loads(run(cmp + [obs, "--truth", truth_path, "--triangulate-with",
+                                           cal_truth, "--json"]).stdout)
+                A("opencv: true calibration → triangulatePoints").add_rms(
+                    gt["triangulation_given_calibration"]["truth_3d"])
 
             def bacal_points(cal, extra, name):
                 out = os.path.join(d, name.replace(" ", "_").replace("/", "_") + ".json")
@@ -176,9 +183,11 @@ def main() -> int:
                 A(name).add(es, covs)
 
             bacal_points(cal_truth, ["--sigma-px", str(args.noise_px)], "bacal: true calibration")
-            bacal_points(cal_cv, ["--sigma-px", "calibration"], "bacal: OpenCV's calibration")
-            bacal_points(cal_cv, ["--sigma-px", "calibration", "--propagate-calibration"],
-                         "bacal: OpenCV's calibration, --propagate-calibration")
+            if not args.no_opencv:
+                bacal_points(cal_cv, ["--sigma-px", "calibration", "--no-propagate-calibration"],
+                             "bacal: OpenCV's calibration")
+                bacal_points(cal_cv, ["--sigma-px", "calibration", "--propagate-calibration"],
+                             "bacal: OpenCV's calibration, --propagate-calibration")
             if args.bacal_calibrate:
                 cal_b = os.path.join(d, "cal_bacal.json")
                 model = ["--model", args.bacal_model] if args.bacal_model else []

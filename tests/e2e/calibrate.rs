@@ -152,6 +152,8 @@ fn opencv_left_camera_matches_opencvs_reference_optimum() {
         s(&fixture("opencv-stereo/left.json")),
         "--model",
         "brown",
+        "--outliers",
+        "keep",
         "--output",
         s(&cal_path),
     ]);
@@ -196,6 +198,8 @@ fn opencv_stereo_pair_matches_stereo_calibrate() {
         s(&fixture("opencv-stereo/observations.json")),
         "--model",
         "brown",
+        "--outliers",
+        "keep",
         "--output",
         s(&cal_path),
         "--opencv-yaml",
@@ -562,6 +566,8 @@ fn kb4_reaches_opencv_fisheye_optimum_on_the_boofcv_set_from_its_own_start() {
         s(&obs_path),
         "--model",
         "kb4",
+        "--outliers",
+        "keep",
         "-o",
         s(&cal_path),
     ]);

@@ -112,6 +112,7 @@ fn simulated_stereo_points_match_the_truth_with_honest_covariances() {
         ply.to_str().unwrap(),
         "--sigma-px",
         "0.5",
+        "--no-propagate-calibration",
         "--json",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));

@@ -84,6 +84,13 @@ fn positive(s: &str) -> Result<f64, String> {
     }
 }
 
+fn tilt(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x <= 80.0 => Ok(x),
+        _ => Err(format!("`{s}` must be a number of degrees in (0, 80]")),
+    }
+}
+
 /// Flags of `bacal simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -117,6 +124,9 @@ pub struct Args {
     /// chessboard: one camera or a stereo rig.
     #[arg(long, value_enum, default_value = "mono")]
     pub rig: RigArg,
+    /// chessboard: largest tilt of the board out of the fronto-parallel pose, degrees, in (0, 80].
+    #[arg(long, default_value = "45", value_parser = tilt)]
+    pub max_tilt_deg: f64,
     /// sfm: number of cameras.
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(2..))]
     pub cameras: u32,
@@ -167,6 +177,7 @@ impl Args {
                     RigArg::Mono => RigKind::Mono,
                     RigArg::Stereo => RigKind::Stereo,
                 },
+                max_tilt_deg: self.max_tilt_deg,
             }),
             PresetArg::Sfm => Preset::Sfm(SfmOptions {
                 cameras: self.cameras as usize,

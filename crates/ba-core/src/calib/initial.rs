@@ -86,9 +86,15 @@ pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart
                 view_problem(tv).map(|p| format!("{}: {p}", data.describe_view(f, v)))
             })
             .collect();
+        let cause = match e {
+            Error::Degenerate(crate::init::Degeneracy::NotPositiveDefinite) => {
+                Error::Numerical(format!("{e}; {FRONTO_PARALLEL}"))
+            }
+            e => e,
+        };
         Error::Uninitialisable {
             camera: info.name.clone(),
-            cause: Box::new(e),
+            cause: Box::new(cause),
             view_problems: why,
         }
     })?;
@@ -102,6 +108,36 @@ pub fn camera_start(data: &CalibrationData, camera: usize) -> Result<CameraStart
         description: describe_source(&init.source),
         views,
     })
+}
+
+/// What a Zhang failure on usable views means, in words.
+pub const FRONTO_PARALLEL: &str = "the board views are too close to parallel to the image or \
+     to one another: fx, fy and the board distances are not separable; tilt the board more \
+     (20° or more) in some views, or give the intrinsics (--fix fx=…,fy=…,cx=…,cy=…)";
+
+/// The start of camera `camera` from a known `K` (the intrinsics the user fixed): every view's
+/// pose by PnP with `K`.
+pub fn camera_start_with_k(
+    data: &CalibrationData,
+    camera: usize,
+    k: &Matrix3<f64>,
+    why: &str,
+) -> CameraStart {
+    let mut views = Vec::new();
+    for (f, frame) in data.frames.iter().enumerate() {
+        for (v, view) in frame.views.iter().enumerate() {
+            if view.camera == camera {
+                let pose = crate::init::pnp::estimate_with_k(k, &view.points, &view.pixels)
+                    .map_err(|e| e.to_string());
+                views.push(((f, v), pose));
+            }
+        }
+    }
+    CameraStart {
+        k: *k,
+        description: format!("the fixed intrinsics as K, poses by PnP ({why})"),
+        views,
+    }
 }
 
 /// A transfer error above this many times the view's median is a gross error (module doc).

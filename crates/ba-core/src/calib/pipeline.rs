@@ -446,6 +446,24 @@ fn add_totals(totals: &mut Totals, report: &SolveReport) {
     t.other += r.other;
 }
 
+/// `K` from the user's fixed values when they give `fx, fy, cx, cy` of a pinhole-based family
+/// (the start when the linear estimate fails, e.g. on fronto-parallel views).
+fn fixed_k(setup: &CameraSetup, fixed: &[(usize, FixValue)]) -> Option<nalgebra::Matrix3<f64>> {
+    let names = setup.family.param_names();
+    let value = |name: &str| {
+        let i = names.iter().position(|n| *n == name)?;
+        fixed.iter().find_map(|&(j, v)| match v {
+            FixValue::Value(x) if j == i => Some(x),
+            _ => None,
+        })
+    };
+    let (fx, cx, cy) = (value("fx")?, value("cx")?, value("cy")?);
+    let fy = if setup.tie_aspect { fx } else { value("fy")? };
+    Some(nalgebra::Matrix3::new(
+        fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0,
+    ))
+}
+
 /// The loss of the stages before the final fit: a redescending loss (Tukey) gives no weight
 /// to the residuals of a linear start several σ off, so those stages use the Cauchy loss of
 /// the same scale, and the final fit starts from their solution.
@@ -515,6 +533,7 @@ pub fn calibrate_with_log(
             threshold: options.outlier_threshold,
             ..OutlierReport::default()
         },
+        screening_failure: None,
         t0,
     };
     let loss = options.loss;
@@ -555,6 +574,8 @@ struct Run<'a> {
     sopt: SolveOptions,
     totals: Totals,
     outliers: OutlierReport,
+    /// Why the outlier screening failed, warned about once the joint fit succeeded.
+    screening_failure: Option<String>,
     t0: Instant,
 }
 
@@ -588,7 +609,16 @@ impl Run<'_> {
             let start = if self.setups[c].family.entry().wide_angle {
                 super::wide_start::equidistant_start(data, c)?
             } else {
-                camera_start(data, c)?
+                match (
+                    camera_start(data, c),
+                    fixed_k(&self.setups[c], &fixed_values[c]),
+                ) {
+                    (Err(e @ Error::Uninitialisable { .. }), Some(k)) => {
+                        let why = format!("the linear estimate failed: {e}");
+                        super::initial::camera_start_with_k(data, c, &k, &why)
+                    }
+                    (start, _) => start?,
+                }
             };
             let how = start.description.clone();
             self.logger.info(format!("camera \"{}\": {how}", info.name));
@@ -951,20 +981,26 @@ impl Run<'_> {
                 }
                 self.outliers.outliers = found.outliers;
             }
-            Err(e) => self.logger.warn(format!(
-                "the outlier screening failed ({e}); every observation is used"
-            )),
+            Err(e) => {
+                self.screening_failure = Some(format!(
+                    "the outlier screening failed ({e}); every observation is used"
+                ));
+            }
         }
     }
 
     /// 4b. A redescending loss staged by [`staging_loss`] gets its final fit, from the staged
-    ///     solution.
+    ///     solution (and a failed screening its warning).
     fn final_loss_fit(
         &mut self,
         layout: &Layout,
         state: &mut FitState,
         current: FitOutcome,
     ) -> Result<FitOutcome> {
+        // A failed screening is worth a warning only when the fit itself succeeded.
+        if let Some(msg) = self.screening_failure.take() {
+            self.logger.warn(msg);
+        }
         if staging_loss(self.options.loss) == self.options.loss {
             return Ok(current);
         }

@@ -2,7 +2,7 @@
 //!
 //! Each frame places the board in front of the reference camera: its centre at a depth drawn
 //! uniformly in `[0.55, 1.25]·d₀` (with `d₀` the depth at which the board spans about half the
-//! image width), shifted laterally within the field of view, tilted by up to 45° about a random
+//! image width), shifted laterally within the field of view, tilted by up to `max_tilt_deg` (45°) about a random
 //! axis in the board plane and rolled by up to ±180°. A pose is redrawn until every corner lies
 //! inside every camera's image with a 10 px margin, so each view sees the whole board (as
 //! OpenCV's `stereoCalibrate` requires). Corner `r·cols + c` sits at `(c·s, r·s, 0)` on the
@@ -48,6 +48,9 @@ pub struct ChessboardOptions {
     pub model: String,
     /// One camera or a stereo rig.
     pub rig: RigKind,
+    /// Largest tilt of the board out of the fronto-parallel pose, degrees (default 45; small
+    /// values give the weak geometry of near fronto-parallel views).
+    pub max_tilt_deg: f64,
 }
 
 impl Default for ChessboardOptions {
@@ -59,6 +62,7 @@ impl Default for ChessboardOptions {
             spacing: 30.0,
             model: "brown".into(),
             rig: RigKind::Mono,
+            max_tilt_deg: 45.0,
         }
     }
 }
@@ -124,6 +128,12 @@ pub(super) fn generate(
             o.views, o.rows, o.cols, o.spacing
         )));
     }
+    if !(o.max_tilt_deg > 0.0 && o.max_tilt_deg <= 80.0) {
+        return Err(Error::Invalid(format!(
+            "chessboard preset: the largest tilt must lie in (0°, 80°], got {}",
+            o.max_tilt_deg
+        )));
+    }
     let mut cameras = vec![SimCamera {
         name: "left".into(),
         width: WIDTH,
@@ -172,7 +182,7 @@ pub(super) fn generate(
                 depth,
             );
             let axis_angle = uniform(rng, 0.0, std::f64::consts::TAU);
-            let tilt = uniform(rng, 0.0, 45.0_f64.to_radians());
+            let tilt = uniform(rng, 0.0, o.max_tilt_deg.to_radians());
             let roll = uniform(rng, -std::f64::consts::PI, std::f64::consts::PI);
             let tilt_axis = Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0);
             let rotation = UnitQuaternion::from_scaled_axis(Vector3::z() * roll)
