@@ -101,6 +101,47 @@ DELIBERATE: dict[str, str] = {
     "calibrate-thesis-text": _VALIDITY,
     "calibrate-thesis-two-plane": _VALIDITY,
     "calibrate-thesis-two-plane-json": _VALIDITY,
+    **{
+        name: "#12 outliers named by default: the screening's note (stderr, `notes`), the "
+        "`outliers` object of the summary and the calibration file, the robust passes in "
+        "`solves`/`iterations_total`, the covariance block written by default; with outliers "
+        "found (real data) they are left out of the fit"
+        for name in (
+            "calibrate-chessboard",
+            "calibrate-chessboard-json",
+            "calibrate-chessboard-yaml",
+            "calibrate-stereo",
+            "calibrate-stereo-json",
+            "calibrate-stereo-yaml",
+            "calibrate-thesis-two-plane",
+            "calibrate-thesis-two-plane-json",
+            "calibrate-opencv-stereo",
+            "calibrate-opencv-stereo-text",
+            "calibrate-opencv-left",
+            "calibrate-opencv-left-brown",
+            "calibrate-opencv-left-pinhole",
+            "calibrate-opencv-left-fix",
+            "calibrate-opencv-left-fixvalue",
+            "calibrate-opencv-stereo-auto-brown",
+            "calibrate-thesis-text",
+            "calibrate-sim-pinhole",
+            "calibrate-sim-photogrammetric",
+            "calibrate-partly-bad",
+        )
+    },
+    **{
+        name: "#12 reconstruct honest by default: the calibration's σ0 and its covariance block "
+        "(written by calibrate by default) are used unless --sigma-px / "
+        "--no-propagate-calibration say otherwise"
+        for name in (
+            "reconstruct-opencv",
+            "reconstruct-opencv-norefine",
+            "reconstruct-opencv-reversed-keys",
+            "reconstruct-own-calibration",
+            "reconstruct-sim-stereo",
+            "reconstruct-error-no-covariance",
+        )
+    },
 }
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')

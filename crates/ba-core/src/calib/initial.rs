@@ -177,7 +177,7 @@ fn without_gross_errors(
             .iter()
             .enumerate()
             .max_by(|a, b| a.1.total_cmp(b.1))?;
-        if !(*e > (GROSS_FACTOR * median).max(GROSS_MIN_PX)) {
+        if e.is_nan() || *e <= (GROSS_FACTOR * median).max(GROSS_MIN_PX) {
             break;
         }
         keep.remove(worst);

@@ -241,7 +241,7 @@ pub(crate) fn screen(
             let view = &data.frames[r.frame].views[r.view];
             let z = r.residual_px.norm() / view.sigma_px;
             // A residual that cannot be evaluated (NaN) is an outlier too.
-            let beyond = !(z <= (threshold * s).max(NOISE_FREE));
+            let beyond = z.is_nan() || z > (threshold * s).max(NOISE_FREE);
             beyond.then(|| Outlier {
                 frame: r.frame,
                 view: view.index,
