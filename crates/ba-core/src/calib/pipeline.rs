@@ -11,6 +11,7 @@ use super::data::CalibrationData;
 use super::fit::{CameraSetup, FitOutcome, FitState, Layout, fit, solve_options};
 use super::initial::{camera_start, image_centre, params_from_k};
 use super::model::{Family, FixedParam, ModelRequest, ModelSpec};
+use super::outliers::{self, OutlierPolicy, OutlierReport};
 use super::quality::{ObservationResidual, Quality, assess, baseline_and_rotation, rms_of};
 use super::rig::place_cameras;
 use super::select::{CandidateScore, Criterion, SelectionOptions, SelectionStep, select};
@@ -46,6 +47,11 @@ pub struct CalibrateOptions {
     /// A view whose RMS exceeds `outlier_view_factor ×` the overall RMS is warned about
     /// (default 2.5).
     pub outlier_view_factor: f64,
+    /// What to do with gross outliers (`--outliers`, default reject; see [`super::outliers`]).
+    pub outliers: OutlierPolicy,
+    /// An observation whose whitened residual exceeds `outlier_threshold ×` the robust σ0 is
+    /// an outlier (default 5).
+    pub outlier_threshold: f64,
     /// Iteration limit of each solve (default 200).
     pub max_iterations: usize,
     /// Worker threads of the engine (0: all cores).
@@ -65,6 +71,8 @@ impl Default for CalibrateOptions {
             criterion: Criterion::default(),
             significance: 0.01,
             outlier_view_factor: 2.5,
+            outliers: OutlierPolicy::default(),
+            outlier_threshold: 5.0,
             max_iterations: 200,
             threads: 0,
         }
@@ -113,6 +121,11 @@ impl CalibrateOptions {
                 "outlier_view_factor",
                 "the outlier view factor",
                 self.outlier_view_factor,
+            ),
+            (
+                "outlier_threshold",
+                "the outlier threshold",
+                self.outlier_threshold,
             ),
         ] {
             if !(v.is_finite() && v > 0.0) {
@@ -260,6 +273,8 @@ pub struct Calibrated {
     pub candidates: Vec<CandidateScore>,
     /// Views left out.
     pub excluded: Vec<ExcludedView>,
+    /// The gross outliers found, and what was done with them.
+    pub outliers: OutlierReport,
     /// Warnings (also sent to the log).
     pub warnings: Vec<String>,
     /// Notes about the decisions taken (also sent to the log).
@@ -457,6 +472,37 @@ fn add_totals(totals: &mut Totals, report: &SolveReport) {
     t.other += r.other;
 }
 
+/// `K` from the user's fixed values when they give `fx, fy, cx, cy` of a pinhole-based family
+/// (the start when the linear estimate fails, e.g. on fronto-parallel views).
+fn fixed_k(setup: &CameraSetup, fixed: &[(usize, FixValue)]) -> Option<nalgebra::Matrix3<f64>> {
+    let names = setup.family.param_names();
+    let value = |name: &str| {
+        let i = names.iter().position(|n| *n == name)?;
+        fixed.iter().find_map(|&(j, v)| match v {
+            FixValue::Value(x) if j == i => Some(x),
+            _ => None,
+        })
+    };
+    let (fx, cx, cy) = (value("fx")?, value("cx")?, value("cy")?);
+    let fy = if setup.tie_aspect { fx } else { value("fy")? };
+    Some(nalgebra::Matrix3::new(
+        fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0,
+    ))
+}
+
+/// The loss of the stages before the final fit: a redescending loss (Tukey) gives no weight
+/// to the residuals of a linear start several σ off, so those stages use the Cauchy loss of
+/// the same scale, and the final fit starts from their solution.
+fn staging_loss(loss: Loss) -> Loss {
+    match loss.kind {
+        LossKind::Tukey => Loss {
+            kind: LossKind::Cauchy,
+            ..loss
+        },
+        _ => loss,
+    }
+}
+
 /// The setups with every distortion term held at 0 (the first stage of a fit).
 fn without_distortion(setups: &[CameraSetup]) -> Vec<CameraSetup> {
     setups
@@ -568,6 +614,12 @@ fn start_and_fit<'a>(
         setups,
         auto,
         totals: Totals::default(),
+        outliers: OutlierReport {
+            policy: options.outliers,
+            threshold: options.outlier_threshold,
+            ..OutlierReport::default()
+        },
+        screening_failure: None,
         t0,
         candidates: Vec::new(),
     };
@@ -583,8 +635,10 @@ fn start_and_fit<'a>(
     let rig_from_camera = run.initial_rig(&mut start)?;
     let intrinsics = std::mem::take(&mut start.intrinsics);
     let (layout, mut state) = run.joint_layout(&start.view_pose, rig_from_camera, intrinsics);
+    run.screen_outliers(&layout, &mut state);
     let mut selection = Vec::new();
     let current = run.joint_fit(&layout, &mut state, &mut selection)?;
+    let current = run.final_loss_fit(&layout, &mut state, current)?;
     Ok((run, start, layout, state, current, selection))
 }
 
@@ -599,6 +653,9 @@ struct Run<'a> {
     auto: Vec<bool>,
     sopt: SolveOptions,
     totals: Totals,
+    outliers: OutlierReport,
+    /// Why the outlier screening failed, warned about once the joint fit succeeded.
+    screening_failure: Option<String>,
     t0: Instant,
     /// The candidates model selection fitted.
     candidates: Vec<CandidateScore>,
@@ -634,7 +691,16 @@ impl Run<'_> {
             let start = if self.setups[c].family.entry().wide_angle {
                 super::wide_start::equidistant_start(data, c)?
             } else {
-                camera_start(data, c)?
+                match (
+                    camera_start(data, c),
+                    fixed_k(&self.setups[c], &fixed_values[c]),
+                ) {
+                    (Err(e @ Error::Uninitialisable { .. }), Some(k)) => {
+                        let why = format!("the linear estimate failed: {e}");
+                        super::initial::camera_start_with_k(data, c, &k, &why)
+                    }
+                    (start, _) => start?,
+                }
             };
             let how = start.description.clone();
             self.logger.info(format!("camera \"{}\": {how}", info.name));
@@ -782,7 +848,11 @@ impl Run<'_> {
             rig_from_camera: vec![Pose::identity(); n_cams],
             poses,
         };
-        let (loss, sopt, totals) = (self.options.loss, &self.sopt, &mut self.totals);
+        let (loss, sopt, totals) = (
+            staging_loss(self.options.loss),
+            &self.sopt,
+            &mut self.totals,
+        );
         let staged = fit(
             data,
             &without_distortion(&self.setups),
@@ -880,7 +950,8 @@ impl Run<'_> {
         state: &mut FitState,
         selection: &mut Vec<SelectionStep>,
     ) -> Result<FitOutcome> {
-        let (data, loss, n_cams) = (&self.data, self.options.loss, self.data.cameras.len());
+        let (data, n_cams) = (&self.data, self.data.cameras.len());
+        let loss = staging_loss(self.options.loss);
         if n_cams == 1 {
             let first = fit(
                 data,
@@ -986,6 +1057,99 @@ impl Run<'_> {
         Ok(current)
     }
 
+    /// 3b. The outlier screening of [`super::outliers`] (not with `keep`): robust passes from
+    ///     the linear start. With `reject` and outliers found, they leave the data and the joint
+    ///     fit starts from the robust solution; otherwise nothing changes (a failed screening
+    ///     is warned about).
+    fn screen_outliers(&mut self, layout: &Layout, state: &mut FitState) {
+        let policy = self.options.outliers;
+        if policy == OutlierPolicy::Keep {
+            return;
+        }
+        let first = without_distortion(&self.setups);
+        let screened = outliers::screen(
+            &self.data,
+            &self.setups,
+            (self.data.cameras.len() == 1).then_some(first.as_slice()),
+            layout,
+            state,
+            &self.sopt,
+            self.options.outlier_threshold,
+        );
+        match screened {
+            Ok(found) => {
+                for r in &found.reports {
+                    add_totals(&mut self.totals, r);
+                }
+                self.log_outliers(&found.outliers, found.robust_sigma0);
+                self.outliers.robust_sigma0 = Some(found.robust_sigma0);
+                if policy == OutlierPolicy::Reject && !found.outliers.is_empty() {
+                    self.data = outliers::without(&self.data, &found.outliers);
+                    *state = found.state;
+                }
+                self.outliers.outliers = found.outliers;
+            }
+            Err(e) => {
+                self.screening_failure = Some(format!(
+                    "the outlier screening failed ({e}); every observation is used"
+                ));
+            }
+        }
+    }
+
+    /// 4b. A redescending loss staged by [`staging_loss`] gets its final fit, from the staged
+    ///     solution (and a failed screening its warning).
+    fn final_loss_fit(
+        &mut self,
+        layout: &Layout,
+        state: &mut FitState,
+        current: FitOutcome,
+    ) -> Result<FitOutcome> {
+        // A failed screening is worth a warning only when the fit itself succeeded.
+        if let Some(msg) = self.screening_failure.take() {
+            self.logger.warn(msg);
+        }
+        if staging_loss(self.options.loss) == self.options.loss {
+            return Ok(current);
+        }
+        let out = fit(
+            &self.data,
+            &self.setups,
+            layout,
+            state,
+            self.options.loss,
+            &self.sopt,
+        )?;
+        add_totals(&mut self.totals, &out.report);
+        Ok(out)
+    }
+
+    /// The screening's note (none found) or warning (the outliers, by frame, camera and id).
+    fn log_outliers(&mut self, found: &[outliers::Outlier], robust_sigma0: f64) {
+        let t = self.options.outlier_threshold;
+        if found.is_empty() {
+            self.logger.info(format!(
+                "outliers: none (no whitened residual above {t} × the robust σ0 {robust_sigma0:.4})"
+            ));
+            return;
+        }
+        let list: Vec<String> = found
+            .iter()
+            .map(|o| outliers::describe(&self.data, o))
+            .collect();
+        self.logger.warn(format!(
+            "{} outlier observation{} (whitened residual above {t} × the robust σ0 \
+             {robust_sigma0:.4}), {}: {}",
+            found.len(),
+            if found.len() == 1 { "" } else { "s" },
+            match self.options.outliers {
+                OutlierPolicy::Reject => "left out of the fit",
+                _ => "kept in the fit (--outliers report)",
+            },
+            list.join("; ")
+        ));
+    }
+
     /// 5. Model selection on the cameras that select their model (see [`super::select`]).
     fn select_model(
         &mut self,
@@ -1077,6 +1241,7 @@ impl Run<'_> {
             selection,
             candidates: self.candidates,
             excluded,
+            outliers: self.outliers,
             warnings: Vec::new(),
             notes: Vec::new(),
             report,

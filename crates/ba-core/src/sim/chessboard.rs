@@ -2,7 +2,7 @@
 //!
 //! Each frame places the board in front of the reference camera: its centre at a depth drawn
 //! uniformly in `[0.55, 1.25]·d₀` (with `d₀` the depth at which the board spans about half the
-//! image width), shifted laterally within the field of view, tilted by up to 45° about a random
+//! image width), shifted laterally within the field of view, tilted by up to `max_tilt_deg` (45°) about a random
 //! axis in the board plane and rolled by up to ±180°. A pose is redrawn until every corner lies
 //! inside every camera's image with a 10 px margin, so each view sees the whole board (as
 //! OpenCV's `stereoCalibrate` requires). Corner `r·cols + c` sits at `(c·s, r·s, 0)` on the
@@ -70,6 +70,9 @@ pub struct ChessboardOptions {
     /// and the boards spread over the field (see the [module documentation](self)). `None`:
     /// the default lens (fx 1000) and placement.
     pub fov_deg: Option<f64>,
+    /// Largest tilt of the board out of the fronto-parallel pose, degrees (default 45; small
+    /// values give the weak geometry of near fronto-parallel views).
+    pub max_tilt_deg: f64,
 }
 
 impl Default for ChessboardOptions {
@@ -82,6 +85,7 @@ impl Default for ChessboardOptions {
             model: "brown".into(),
             rig: RigKind::Mono,
             fov_deg: None,
+            max_tilt_deg: 45.0,
         }
     }
 }
@@ -284,6 +288,12 @@ pub(super) fn generate(
             o.views, o.rows, o.cols, o.spacing
         )));
     }
+    if !(o.max_tilt_deg > 0.0 && o.max_tilt_deg <= 80.0) {
+        return Err(Error::Invalid(format!(
+            "chessboard preset: the largest tilt must lie in (0°, 80°], got {}",
+            o.max_tilt_deg
+        )));
+    }
     let mut cameras = vec![SimCamera {
         name: "left".into(),
         width: WIDTH,
@@ -330,7 +340,7 @@ pub(super) fn generate(
     for index in 0..o.views {
         let mut accepted = None;
         for _ in 0..MAX_DRAWS_PER_VIEW {
-            let rig_from_target = board_pose(rng, d0, &centre, half_fov);
+            let rig_from_target = board_pose(rng, d0, &centre, half_fov, o.max_tilt_deg);
             if let Some(views) =
                 observe_all(&cameras, &rig_from_target, &corners, options.noise_px, rng)
             {
@@ -369,7 +379,13 @@ pub(super) fn generate(
 /// A random `rig_from_target` of the board (centre `centre` in the target frame) at depth
 /// `[0.55, 1.25]·d0`: in the central field, or anywhere within `half_fov` of the axis facing
 /// the camera (see the [module documentation](self)).
-fn board_pose(rng: &mut ChaCha8Rng, d0: f64, centre: &Vector3<f64>, half_fov: Option<f64>) -> Pose {
+fn board_pose(
+    rng: &mut ChaCha8Rng,
+    d0: f64,
+    centre: &Vector3<f64>,
+    half_fov: Option<f64>,
+    max_tilt_deg: f64,
+) -> Pose {
     let depth = uniform(rng, 0.55, 1.25) * d0;
     let (lateral, facing) = match half_fov {
         None => (
@@ -396,7 +412,7 @@ fn board_pose(rng: &mut ChaCha8Rng, d0: f64, centre: &Vector3<f64>, half_fov: Op
         }
     };
     let axis_angle = uniform(rng, 0.0, std::f64::consts::TAU);
-    let tilt = uniform(rng, 0.0, 45.0_f64.to_radians());
+    let tilt = uniform(rng, 0.0, max_tilt_deg.to_radians());
     let roll = uniform(rng, -std::f64::consts::PI, std::f64::consts::PI);
     let tilt_axis = Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0);
     let board = UnitQuaternion::from_scaled_axis(Vector3::z() * roll)
