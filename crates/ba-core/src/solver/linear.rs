@@ -240,6 +240,20 @@ pub(crate) fn factor_flops(symbolic: &SymbolicCholesky<u32>) -> f64 {
     }
 }
 
+/// [`factor_flops`] of the AMD-ordered symbolic Cholesky of the symmetric `n × n` pattern
+/// given by its upper triangle (CSC, rows sorted), or `None` when faer refuses it.
+pub(crate) fn block_factor_flops(n: usize, col_ptr: &[u32], row_idx: &[u32]) -> Option<f64> {
+    let pattern = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
+    factorize_symbolic_cholesky(
+        pattern,
+        Side::Upper,
+        SymmetricOrdering::Amd,
+        CholeskySymbolicParams::default(),
+    )
+    .ok()
+    .map(|s| factor_flops(&s))
+}
+
 fn fill_dense(st: &Structure, s: &[f64], mut a: MatMut<'_, f64>) {
     a.fill(0.0);
     for b in 0..st.nc {

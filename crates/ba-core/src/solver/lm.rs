@@ -203,7 +203,7 @@ impl<'a, F: FnMut(&IterationSummary)> Minimizer<'a, F> {
     ) -> Result<Self> {
         let t0 = Instant::now();
         let mut times = PhaseTimes::default();
-        let elim = eliminated_kind(problem, &options.elimination)?;
+        let elim = eliminated_kind(problem, options)?;
         let solver = resolve_solver(options, reduced_dim(problem, elim));
         let mut st = structure_for(problem, elim, solver, threads, kernels)?;
         let mut r = vec![0.0; st.n_rows];
@@ -219,14 +219,15 @@ impl<'a, F: FnMut(&IterationSummary)> Minimizer<'a, F> {
                     .into(),
             ));
         }
+        let mut sys = System::new(&st);
+        let mut analysed = None;
         if options.gauge == Gauge::Fixed {
             let t = Instant::now();
-            check_rank(problem, &mut st, elim, &x, &r, &jac, options, threads)?;
+            analysed = check_rank(problem, &mut st, elim, (&x, &r, &jac), options, threads, &mut sys)?;
             times.other += t.elapsed().as_secs_f64();
         }
-        let (direct, solver) = linear_solver_for(&st, solver, threads, &mut times)?;
+        let (direct, solver) = linear_solver_for(&st, solver, threads, &mut times, analysed)?;
         let (ncs, nes) = (st.nc_scalar(), st.ne_scalar());
-        let sys = System::new(&st);
         let x_norm = free_norm(&st, &x);
         let mut m = Minimizer {
             problem,
@@ -657,17 +658,17 @@ fn structure_for(
 /// The rank check of [`Gauge::Fixed`] at the start. The rank is a property of the residuals,
 /// not of the current robust weights (a redescending loss may zero most of them at a poor
 /// start): with robust losses the residuals and Jacobian are re-evaluated without them.
-#[allow(clippy::too_many_arguments)]
+/// `sys` (laid out for `st`) is the work space; returns the direct solver the check analysed
+/// for `st`'s pattern, if any (see [`rank::check`]).
 fn check_rank(
     problem: &Problem,
     st: &mut Structure,
     elim: Option<super::BlockKind>,
-    x: &[f64],
-    r: &[f64],
-    jac: &[f64],
+    (x, r, jac): (&[f64], &[f64], &[f64]),
     options: &SolveOptions,
     threads: usize,
-) -> Result<()> {
+    sys: &mut System,
+) -> Result<Option<Direct>> {
     let robust = st.losses.iter().any(|l| l.kind != super::LossKind::Trivial);
     let (r_plain, jac_plain) = if robust {
         let n_losses = st.losses.len();
@@ -685,30 +686,37 @@ fn check_rank(
         (r, jac)
     };
     if st.explicit {
-        rank::check(problem, st, rr, jj, options, threads)
+        rank::check(problem, st, (rr, jj), options, threads, sys)
     } else {
         let st_explicit = Structure::build(problem, elim, true, threads)?;
-        rank::check(problem, &st_explicit, rr, jj, options, threads)
+        let mut sys_explicit = System::new(&st_explicit);
+        rank::check(problem, &st_explicit, (rr, jj), options, threads, &mut sys_explicit)?;
+        Ok(None)
     }
 }
 
 /// The direct solver (with its symbolic analysis) for `solver`, and the solver finally used:
 /// `Auto` becomes sparse or PCG by [`choose_sparse_or_pcg`].
+/// `analysed`: a direct solver already set up for `st` (by the rank check), reused when it is
+/// of the kind `solver` needs.
 fn linear_solver_for(
     st: &Structure,
     solver: LinearSolver,
     threads: usize,
     times: &mut PhaseTimes,
+    analysed: Option<Direct>,
 ) -> Result<(Option<Direct>, LinearSolver)> {
-    let mut direct = match solver {
-        LinearSolver::Dense => Some(Direct::dense(st, threads)),
-        LinearSolver::Sparse | LinearSolver::Auto => {
+    let mut direct = match (solver, analysed) {
+        (LinearSolver::Dense, Some(d @ Direct::Dense { .. })) => Some(d),
+        (LinearSolver::Dense, _) => Some(Direct::dense(st, threads)),
+        (LinearSolver::Sparse | LinearSolver::Auto, Some(d @ Direct::Sparse { .. })) => Some(d),
+        (LinearSolver::Sparse | LinearSolver::Auto, _) => {
             let t = Instant::now();
             let d = Direct::sparse(st, threads).map_err(Error::Numerical)?;
             times.factorization += t.elapsed().as_secs_f64();
             Some(d)
         }
-        LinearSolver::Iterative => None,
+        (LinearSolver::Iterative, _) => None,
     };
     let solver = match (solver, &direct) {
         (LinearSolver::Auto, Some(d)) => choose_sparse_or_pcg(st, d),

@@ -48,7 +48,7 @@ impl NormalEquations {
     /// singular.
     pub(crate) fn at(problem: &Problem, options: &SolveOptions) -> Result<NormalEquations> {
         let threads = resolve_threads(options.threads);
-        let elim = eliminated_kind(problem, &options.elimination)?;
+        let elim = eliminated_kind(problem, options)?;
         let st = Structure::build(problem, elim, true, threads)?;
         let mut r = vec![0.0; st.n_rows];
         let mut jac = vec![0.0; st.jac[st.res.len()]];

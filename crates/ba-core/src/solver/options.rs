@@ -47,8 +47,12 @@ impl LinearSolver {
 /// Which blocks the Schur complement eliminates.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Elimination {
-    /// [`BlockKind::Point`] if the problem has free points, else [`BlockKind::TargetPose`], as
-    /// long as every residual touches at most one block of the kind; else nothing.
+    /// By default [`BlockKind::Point`] if the problem has free points, else
+    /// [`BlockKind::TargetPose`], as long as every residual touches at most one block of the
+    /// kind; else nothing. Another kind (a residual touching at most one of its blocks) or
+    /// nothing replaces the default when the estimated work of an iteration is several times
+    /// smaller (e.g. the per-frame poses of a camera followed through a few long tracks); see
+    /// `solver/elimination.rs` for the cost model.
     Auto,
     /// Eliminate the free blocks of this kind (every residual must touch at most one).
     Kind(BlockKind),

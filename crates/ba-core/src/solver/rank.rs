@@ -39,29 +39,31 @@ fn deficient(problem: &Problem, blocks: &[usize], what: &str) -> Error {
     }
 }
 
+/// The three tests, with `sys` (laid out for `st`) as work space. Returns the direct solver
+/// test 3 analysed (`None` without a reduced system), so that the solve can reuse its symbolic
+/// factorisation: it depends on the pattern of `S` only.
 pub(crate) fn check(
     problem: &Problem,
     st: &Structure,
-    r: &[f64],
-    jac: &[f64],
+    (r, jac): (&[f64], &[f64]),
     options: &SolveOptions,
     threads: usize,
-) -> Result<()> {
+    sys: &mut System,
+) -> Result<Option<Direct>> {
     let tol = options.rank_tolerance;
     check_observed(problem, st)?;
-    let mut sys = System::new(st);
-    eliminated_blocks(st, r, jac, &mut sys);
-    check_eliminated(problem, st, &sys, tol)?;
+    eliminated_blocks(st, r, jac, sys);
+    check_eliminated(problem, st, sys, tol)?;
     if st.nc == 0 {
-        return Ok(());
+        return Ok(None);
     }
     // 3. Reduced system.
-    if !damp_eliminated(st, &mut sys, Damping::NONE) {
+    if !damp_eliminated(st, sys, Damping::NONE) {
         return Err(Error::rank_deficient("an eliminated block is singular"));
     }
-    build(st, r, jac, &mut sys, Damping::NONE);
+    build(st, r, jac, sys, Damping::NONE);
     unit_diagonal(problem, st, &mut sys.s)?;
-    check_reduced(problem, st, &sys.s, options, threads)
+    check_reduced(problem, st, &sys.s, options, threads).map(Some)
 }
 
 /// Test 1: every free block is touched by a residual.
@@ -156,7 +158,7 @@ fn check_reduced(
     s: &[f64],
     options: &SolveOptions,
     threads: usize,
-) -> Result<()> {
+) -> Result<Direct> {
     let (n, tol) = (st.nc_scalar(), options.rank_tolerance);
     let mut direct = if n <= options.dense_max_dim {
         Direct::dense(st, threads)
@@ -179,7 +181,7 @@ fn check_reduced(
         .sum::<f64>()
         .sqrt();
     if factored && resid <= 1e-6 * norm(&b) && x.iter().all(|v| v.is_finite()) {
-        return Ok(());
+        return Ok(direct);
     }
     // Blocks moved by the null directions.
     let mut per_block: Vec<(f64, usize)> = (0..st.nc)

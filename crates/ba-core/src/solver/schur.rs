@@ -304,12 +304,20 @@ fn build_task(
                 out.rhs[c0 + q] += acc;
             }
             let first = if st.explicit { 0 } else { qb };
+            // Column `b`'s stored rows and `cams` are both increasing: one merge walk finds
+            // the blocks `(a, b)` (a binary search per pair dominated long tracks).
+            let (rows, offs) = st.s_column(b);
+            let mut p = 0;
             for qa in first..=qb {
                 let a = cams[qa];
                 let da = st.c_dim[a as usize];
-                let Some(off) = st.s_block(a, b) else {
+                while p < rows.len() && rows[p] < a {
+                    p += 1;
+                }
+                if p == rows.len() || rows[p] != a {
                     continue;
-                };
+                }
+                let off = offs[p];
                 let wa = &wbuf[woff[qa]..woff[qa] + da * ed];
                 let blk = &mut out.s[off - out.s_base..off - out.s_base + da * db];
                 for q in 0..db {

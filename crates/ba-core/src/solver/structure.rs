@@ -19,7 +19,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::loss::Loss;
-use super::options::Elimination;
+use super::options::{Elimination, SolveOptions};
 use super::problem::{BlockKind, Problem};
 use crate::{Error, Result};
 use std::ops::Range;
@@ -209,13 +209,14 @@ impl Shape {
 /// Decides the eliminated kind (see [`Elimination`]).
 pub(crate) fn eliminated_kind(
     problem: &Problem,
-    elimination: &Elimination,
+    options: &SolveOptions,
 ) -> Result<Option<BlockKind>> {
-    let candidates: Vec<BlockKind> = match elimination {
+    let candidates: Vec<BlockKind> = match &options.elimination {
         Elimination::None => return Ok(None),
         Elimination::Kind(k) => vec![*k],
-        Elimination::Auto => vec![BlockKind::Point, BlockKind::TargetPose],
+        Elimination::Auto => return Ok(super::elimination::auto(problem, options)),
     };
+    let elimination = &options.elimination;
     for kind in candidates {
         let is_free_kind = |b: usize| {
             let info = &problem.blocks[b];
@@ -649,6 +650,13 @@ impl Structure {
         rows.binary_search(&a)
             .ok()
             .map(|p| self.s_off[self.s_col_start[b] + p])
+    }
+
+    /// The stored rows of block column `b` of `S` (increasing) and their offsets.
+    #[inline]
+    pub(crate) fn s_column(&self, b: usize) -> (&[u32], &[usize]) {
+        let range = self.s_col_start[b]..self.s_col_start[b + 1];
+        (&self.s_rows[range.clone()], &self.s_off[range])
     }
 
     fn build_pattern(&mut self) {

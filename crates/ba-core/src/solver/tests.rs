@@ -932,3 +932,50 @@ fn a_point_behind_the_camera_at_the_start_is_an_error() {
         Err(Error::Numerical(_))
     ));
 }
+
+#[test]
+fn long_tracks_eliminate_the_poses_and_reach_the_same_minimum() {
+    // A camera followed through a few long tracks: every point is seen by all 60 poses, so
+    // eliminating the points leaves a dense 358-coordinate system, eliminating the poses one
+    // of 27 (the intrinsics and the points).
+    let long = SceneSpec {
+        cameras: 60,
+        points: 8,
+        ..Default::default()
+    };
+    let options = tight(LinearSolver::Auto);
+    let s = scene(21, &long);
+    assert_eq!(
+        super::elimination::auto(&s.problem, &options),
+        Some(BlockKind::CameraPose)
+    );
+    // Many short tracks (the default scene): the points, as in structure from motion.
+    let short = scene(21, &SceneSpec::default());
+    assert_eq!(
+        super::elimination::auto(&short.problem, &options),
+        Some(BlockKind::Point)
+    );
+    let mut by_pose = scene(21, &long);
+    let mut by_point = scene(21, &long);
+    let a = solve(&mut by_pose.problem, &options, |_| {}).unwrap();
+    let points_eliminated = SolveOptions {
+        elimination: Elimination::Kind(BlockKind::Point),
+        ..options.clone()
+    };
+    let b = solve(&mut by_point.problem, &points_eliminated, |_| {}).unwrap();
+    assert_eq!(a.eliminated_parameters, 59 * 6);
+    assert_eq!(b.eliminated_parameters, 8 * 3 - 1);
+    assert_eq!(a.termination, Termination::Converged);
+    assert!(
+        (a.final_cost - b.final_cost).abs() <= 1e-9 * b.final_cost,
+        "{} vs {}",
+        a.final_cost,
+        b.final_cost
+    );
+    for (p, q) in by_pose.points.iter().zip(&by_point.points) {
+        let (x, y) = (by_pose.problem.values(*p).unwrap(), by_point.problem.values(*q).unwrap());
+        for (u, v) in x.iter().zip(y) {
+            assert!((u - v).abs() < 1e-7, "{x:?} vs {y:?}");
+        }
+    }
+}

@@ -128,12 +128,14 @@ fn incidence(
         if frame_out[o.frame].is_some() || point_out[o.point] {
             continue;
         }
-        if !frame_points[o.frame].contains(&o.point) {
-            frame_points[o.frame].push(o.point);
-        }
-        if !point_frames[o.point].contains(&o.frame) {
-            point_frames[o.point].push(o.frame);
-        }
+        frame_points[o.frame].push(o.point);
+        point_frames[o.point].push(o.frame);
+    }
+    // Sorted and distinct (a repeated observation counts once): linear in the observations,
+    // where a `contains` per observation is quadratic in the track length.
+    for list in frame_points.iter_mut().chain(point_frames.iter_mut()) {
+        list.sort_unstable();
+        list.dedup();
     }
     (frame_points, point_frames)
 }
@@ -146,13 +148,31 @@ fn disconnected(
     frame_out: &[Option<FrameExclusion>],
 ) -> Vec<usize> {
     let nf = frame_points.len();
-    let mut shared: HashMap<(usize, usize), usize> = HashMap::new();
-    for frames in point_frames {
-        for (i, &a) in frames.iter().enumerate() {
-            for &b in &frames[i + 1..] {
-                *shared.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+    // Links `(a, b)`, `a < b`, in increasing order: for each frame `a`, the points it sees
+    // are counted in the later frames that see them too (a dense counter per frame, no hashing:
+    // a long track makes its frame pairs the bulk of the work).
+    let mut links: Vec<(usize, usize)> = Vec::new();
+    let mut count = vec![0usize; nf];
+    let mut touched: Vec<usize> = Vec::new();
+    for (a, points) in frame_points.iter().enumerate() {
+        for &p in points {
+            for &b in &point_frames[p] {
+                if b > a {
+                    if count[b] == 0 {
+                        touched.push(b);
+                    }
+                    count[b] += 1;
+                }
             }
         }
+        touched.sort_unstable();
+        for &b in &touched {
+            if count[b] >= MIN_SHARED_POINTS {
+                links.push((a, b));
+            }
+            count[b] = 0;
+        }
+        touched.clear();
     }
     // Union–find over the links.
     let mut parent: Vec<usize> = (0..nf).collect();
@@ -163,12 +183,6 @@ fn disconnected(
         }
         x
     }
-    let mut links: Vec<(usize, usize)> = shared
-        .into_iter()
-        .filter(|&(_, n)| n >= MIN_SHARED_POINTS)
-        .map(|(pair, _)| pair)
-        .collect();
-    links.sort_unstable();
     for (a, b) in links {
         let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
         if ra != rb {

@@ -6,12 +6,15 @@
 //! held-out frames   every `holdout_every`-th observed frame (offset holdout_every/2), never
 //!                   the first or the last observed frame, so every held-out time lies inside
 //!                   the training range
-//! per candidate Δt  adjust the B-spline on the other frames (their observations only), then
+//! per candidate Δt  adjust the B-spline on the other frames (their observations only),
+//!                   started from the fit of the previous candidate on the same fold, then
 //!                   reproject the held-out frames' observations through the curve at their
 //!                   times: held-out RMS (pixels); points estimated only from held-out frames
 //!                   are skipped
 //! choice            the largest Δt whose held-out RMS is within `tolerance` (relative) of the
 //!                   smallest held-out RMS of the curve
+//! stop              after STOP_AFTER_WORSE candidates beyond the tolerance (and STOP_MARGIN)
+//!                   of the best so far
 //! ```
 //!
 //! Too fine a spacing fits the noise of the training frames and predicts the held-out frames
@@ -37,7 +40,7 @@ use ba_core::{Error, Result};
 
 use super::build::{BuildOptions, Model};
 use super::data::MovingCamera;
-use super::solution::Trajectory;
+use super::solution::{Solution, Trajectory};
 use super::solve::adjust;
 
 /// Default relative tolerance of the choice.
@@ -121,12 +124,17 @@ impl SpacingChoice {
 /// Default number of folds: every frame but the first and last is held out once.
 pub const DEFAULT_FOLDS: usize = DEFAULT_HOLDOUT_EVERY;
 
-/// The search stops after this many evaluated candidates in a row whose held-out RMS exceeds
-/// [`STOP_FACTOR`] times the best so far (coarser spacings only get worse).
+/// The search stops after this many evaluated candidates whose held-out RMS exceeds the best
+/// so far by more than the tolerance and [`STOP_MARGIN`]: they cannot be chosen, and coarser
+/// spacings only get worse. (It stopped at twice the best until issue #17, evaluating up to
+/// twice as many candidates for the same choice: on the libmv Tears-of-Steel track the
+/// rotation search then went on from 0.25 s to 1 s, the position search from 0.33 s to 5.3 s.)
 pub const STOP_AFTER_WORSE: usize = 2;
 
-/// See [`STOP_AFTER_WORSE`].
-pub const STOP_FACTOR: f64 = 2.0;
+/// Least relative excess over the best held-out RMS that counts towards [`STOP_AFTER_WORSE`]
+/// (the position search has no tolerance; 1 % is well above the noise of the held-out RMS
+/// between neighbouring spacings).
+pub const STOP_MARGIN: f64 = 0.01;
 
 /// Multiples ([`CANDIDATE_MULTIPLES`]) of the median frame interval of `times` (sorted),
 /// stopping after the first spacing that needs only the minimum of 4 controls.
@@ -281,6 +289,8 @@ fn choose(
         })
         .collect();
     let mut trials: Vec<SpacingTrial> = Vec::with_capacity(options.candidates.len());
+    // Per split, the fit of the last candidate evaluated: the next one starts from it.
+    let mut previous: Vec<Option<Solution>> = vec![None; splits.len()];
     let mut best_so_far = f64::INFINITY;
     let mut worse_in_a_row = 0;
     for &dt in &options.candidates {
@@ -293,12 +303,21 @@ fn choose(
             position_knot_spacing_s: dt,
         };
         let position_search = rotation_spacing_s.is_some();
-        let trial = trial(data, &splits, dt, &opts, solve_options, position_search)?;
+        let trial = trial(
+            data,
+            (&splits, &mut previous),
+            dt,
+            &opts,
+            solve_options,
+            position_search,
+        )?;
         if trial.refused.is_none() && trial.heldout_observations > 0 {
             if trial.heldout_rms_px < best_so_far {
                 best_so_far = trial.heldout_rms_px;
                 worse_in_a_row = 0;
-            } else if trial.heldout_rms_px > STOP_FACTOR * best_so_far {
+            } else if trial.heldout_rms_px
+                > best_so_far * (1.0 + options.tolerance.max(STOP_MARGIN))
+            {
                 worse_in_a_row += 1;
             }
         }
@@ -317,12 +336,32 @@ fn choose(
 /// of the held-out observations in the full data.
 type Split = (MovingCamera, Vec<usize>);
 
-/// Fits the B-spline of `opts` (knot spacing `dt`) on every split's training data and
-/// predicts its held-out observations; a fit refused as invalid or rank-deficient ends the
-/// trial with the reason.
+/// The training data of a split started from an earlier candidate's fit: the frames' poses
+/// sampled from its curve, its points. Every spacing has the same minimum up to the gauge
+/// (the curve family is invariant under a similarity of the world, which the build fixes from
+/// the start), so only the number of iterations changes: a neighbouring spacing's optimum is
+/// a far better start than the per-frame input.
+fn warm_start(train: &MovingCamera, fit: &Solution) -> Result<MovingCamera> {
+    let mut data = train.clone();
+    for (k, frame) in data.frames.iter_mut().enumerate() {
+        if let Some(pose) = fit.trajectory.frame_pose(k, frame.time_s)? {
+            frame.cam_from_world = pose;
+        }
+    }
+    for (point, x) in data.points.iter_mut().zip(&fit.points) {
+        if let Some(x) = x {
+            point.xyz = *x;
+        }
+    }
+    Ok(data)
+}
+
+/// Fits the B-spline of `opts` (knot spacing `dt`) on every split's training data, started
+/// from the split's last fit when there is one ([`warm_start`]), and predicts its held-out
+/// observations; a fit refused as invalid or rank-deficient ends the trial with the reason.
 fn trial(
     data: &MovingCamera,
-    splits: &[Split],
+    (splits, previous): (&[Split], &mut [Option<Solution>]),
     dt: f64,
     opts: &BuildOptions,
     solve_options: &SolveOptions,
@@ -338,8 +377,9 @@ fn trial(
         refused: None,
     };
     let (mut train_sq, mut train_n, mut held_sq, mut held_n) = (0.0, 0usize, 0.0, 0usize);
-    for (train, heldout_obs) in splits {
-        match adjust(train, opts, solve_options, |_| {}) {
+    for ((train, heldout_obs), start) in splits.iter().zip(previous.iter_mut()) {
+        let warm = start.as_ref().map(|s| warm_start(train, s)).transpose()?;
+        match adjust(warm.as_ref().unwrap_or(train), opts, solve_options, |_| {}) {
             Ok(fit) => {
                 let held = fit.solution.reprojection(data, heldout_obs)?;
                 if let (0, Trajectory::BSpline(s)) = (trial.controls, &fit.solution.trajectory) {
@@ -357,6 +397,7 @@ fn trial(
                     held_sq += held.rms_px * held.rms_px * held.count as f64;
                     held_n += held.count;
                 }
+                *start = Some(fit.solution);
             }
             Err(e @ (Error::Invalid(_) | Error::RankDeficient { .. })) => {
                 trial.refused = Some(e.to_string());
