@@ -101,6 +101,19 @@ DELIBERATE: dict[str, str] = {
     "calibrate-thesis-text": _VALIDITY,
     "calibrate-thesis-two-plane": _VALIDITY,
     "calibrate-thesis-two-plane-json": _VALIDITY,
+    "adjust-libmv-per-frame": "#17 speed: the per-frame poses are eliminated instead of the 26 "
+    "long-track points (reduced system 78 instead of 1991 coordinates, dense solver); same "
+    "iterations, costs equal to the last digit or two (4607.594484462979 → …981, 4e-16)",
+    "trajectory-sparse-per-frame": "#17 speed: per-frame poses eliminated (cost model); same "
+    "11 iterations, final cost 56.6449809023754 → 56.64498090237932 (7e-14)",
+    "trajectory-auto": "#17 knot search: warm starts (train/held-out RMS change in the 10th "
+    "digit) and the stop after two candidates beyond the tolerance (0.8 s and 1 s no longer "
+    "evaluated); same spacings (0.4 s / 0.6 s) and the same final cost",
+    "trajectory-position-auto": "#17 knot search: warm starts; RMS values change in the 10th "
+    "digit, same spacing and final solve",
+    "trajectory-varied": "#17 knot search: warm starts and the tighter stop (0.82 s, 1.03 s no "
+    "longer evaluated); the overfitting 0.205 s candidate's held-out RMS 0.9777 → 0.9775 (a "
+    "weakly determined curve between training frames), same spacings and final cost",
 }
 
 TIMING_JSON = re.compile(r'("(?:\w+_)?time_s"\s*:\s*)(\{[^{}]*\}|[-+0-9.eE]+)')
