@@ -223,7 +223,15 @@ impl<'a, F: FnMut(&IterationSummary)> Minimizer<'a, F> {
         let mut analysed = None;
         if options.gauge == Gauge::Fixed {
             let t = Instant::now();
-            analysed = check_rank(problem, &mut st, elim, (&x, &r, &jac), options, threads, &mut sys)?;
+            analysed = check_rank(
+                problem,
+                &mut st,
+                elim,
+                (&x, &r, &jac),
+                options,
+                threads,
+                &mut sys,
+            )?;
             times.other += t.elapsed().as_secs_f64();
         }
         let (direct, solver) = linear_solver_for(&st, solver, threads, &mut times, analysed)?;
@@ -690,7 +698,14 @@ fn check_rank(
     } else {
         let st_explicit = Structure::build(problem, elim, true, threads)?;
         let mut sys_explicit = System::new(&st_explicit);
-        rank::check(problem, &st_explicit, (rr, jj), options, threads, &mut sys_explicit)?;
+        rank::check(
+            problem,
+            &st_explicit,
+            (rr, jj),
+            options,
+            threads,
+            &mut sys_explicit,
+        )?;
         Ok(None)
     }
 }

@@ -973,7 +973,10 @@ fn long_tracks_eliminate_the_poses_and_reach_the_same_minimum() {
         b.final_cost
     );
     for (p, q) in by_pose.points.iter().zip(&by_point.points) {
-        let (x, y) = (by_pose.problem.values(*p).unwrap(), by_point.problem.values(*q).unwrap());
+        let (x, y) = (
+            by_pose.problem.values(*p).unwrap(),
+            by_point.problem.values(*q).unwrap(),
+        );
         for (u, v) in x.iter().zip(y) {
             assert!((u - v).abs() < 1e-7, "{x:?} vs {y:?}");
         }
