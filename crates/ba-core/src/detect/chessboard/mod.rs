@@ -30,6 +30,7 @@ mod junction;
 pub mod numbering;
 mod plane;
 mod saddle;
+mod spread;
 pub(crate) mod subpix;
 
 #[cfg(test)]
@@ -124,6 +125,9 @@ const WINDOW_FRACTION: f64 = 1.0;
 const MAX_SHIFT: f64 = 0.4;
 /// With [`Refinement::LocalWindow`] the window's half-width is at most this fraction of `d`.
 const LOCAL_WINDOW_FRACTION: f64 = 0.55;
+/// Largest move (pixels) of the refinement on the blurred image of a sharp board (see
+/// [`spread`]) from the unblurred one; beyond it the unblurred corner is kept.
+const SOFTENED_MAX_STEP: f64 = 0.5;
 /// Largest window half-width of the central-symmetry refinement.
 const SYMMETRIC_HALF_WIDTH: usize = 4;
 /// At most this many seeds are grown before giving up.
@@ -301,12 +305,26 @@ fn finish(
     // The image the central-symmetry fit reads (only in that mode).
     let sharp =
         (options.refinement == Refinement::CentralSymmetry).then(|| plane.gaussian_blur(1.0));
+    // The image the gradient-orthogonality step reads: the image itself, but for the default
+    // on boards whose edges are sharper than its bilinear window can read without a phase
+    // bias, blurred to an edge spread of `REFINED_SPREAD` (see `spread`).
+    let softened = match options.refinement {
+        Refinement::LocalWindow => spread::edge_spread(plane, positions, ni, nj)
+            .filter(|&s| s < spread::SHARP_SPREAD)
+            .map(|s| plane.gaussian_blur((spread::REFINED_SPREAD.powi(2) - s * s).sqrt())),
+        _ => None,
+    };
     let termination = Termination {
         max_iterations: options.refine_max_iterations.max(1),
         epsilon: options.refine_epsilon,
     };
-    let mut out = Vec::with_capacity(order.len());
+    let mut id_of = vec![0; order.len()];
     for (id, &k) in order.iter().enumerate() {
+        id_of[k] = id;
+    }
+    // The gradient step for every corner (in grid order), with its window's half-width.
+    let mut refined_all = Vec::with_capacity(positions.len());
+    for (k, &id) in id_of.iter().enumerate() {
         let p = positions[k];
         let (i, j) = (k % ni, k / ni);
         let neighbour = |di: i64, dj: i64| -> Option<Vector2<f64>> {
@@ -348,6 +366,14 @@ fn finish(
             options.refine_half_width
         };
         let mut refined = subpix::refine(plane, p, half_width, termination);
+        if let Some(softened) = &softened {
+            // From OpenCV's corner, on the blurred image: the phase bias is hundredths of a
+            // pixel, so a step further than SOFTENED_MAX_STEP has left the corner.
+            let again = subpix::refine(softened, refined.uv, half_width, termination);
+            if (again.uv - refined.uv).norm() <= SOFTENED_MAX_STEP {
+                refined = again;
+            }
+        }
         // A corner that ends a large part of the spacing away from the grid's position has
         // slid towards a neighbour: the grid is rejected rather than returned wrong. (Not in
         // OpenCV's mode, whose window slides by design where it spans the next corners.)
@@ -358,17 +384,26 @@ fn finish(
                  {MAX_SHIFT} of the {spacing:.1}-px spacing"
             ));
         }
-        if let Some(sharp) = &sharp {
-            let hw = half_width.min(SYMMETRIC_HALF_WIDTH);
-            if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw) {
-                refined = better;
+        refined_all.push((refined, half_width));
+    }
+    // The central-symmetry fit, through the second-order map of the refined grid.
+    if let Some(sharp) = &sharp {
+        let uv: Vec<Vector2<f64>> = refined_all.iter().map(|(r, _)| r.uv).collect();
+        for (k, (refined, half_width)) in refined_all.iter_mut().enumerate() {
+            let hw = (*half_width).min(SYMMETRIC_HALF_WIDTH);
+            let map = subpix::LocalMap::at(&uv, ni, nj, k % ni, k / ni);
+            if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw, &map) {
+                *refined = better;
             }
         }
-        out.push(DetectedPoint {
-            id,
-            uv: [refined.uv.x, refined.uv.y],
-            sigma_px: refined.sigma_px,
-        });
     }
-    Ok(out)
+    Ok(order
+        .iter()
+        .enumerate()
+        .map(|(id, &k)| DetectedPoint {
+            id,
+            uv: [refined_all[k].0.uv.x, refined_all[k].0.uv.y],
+            sigma_px: refined_all[k].0.sigma_px,
+        })
+        .collect())
 }

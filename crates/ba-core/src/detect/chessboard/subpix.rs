@@ -218,39 +218,55 @@ fn bicubic(plane: &Plane, x: f64, y: f64) -> Option<(f64, Vector2<f64>)> {
     Some((v, Vector2::new(gx, gy)))
 }
 
-/// Refines `start` by the central symmetry of a corner:
+/// Refines `start` by the central symmetry of a corner seen through a curved map:
 ///
 /// ```text
 /// an X-junction of straight edges, and any blur of it by a symmetric kernel, is centrally
-/// symmetric about the corner (also after an affine map: perspective, locally):
-///     q = argmin Σ_d w_d (B(q + d) − B(q − d))²,   d over half of the (2n+1)² offsets,
-///     w_d = exp(−|d|² / (2 (n/2)²)),  B the blurred image, interpolated bicubically
-/// Gauss–Newton with Levenberg damping; sigma_px = √λ_max(s² (JᵀWJ)⁻¹), s² = cost/(N − 2)
+/// symmetric about the corner (also after an affine map or a homography);
+/// near the corner the board-to-image map is x(u) = q + J u + ½ H(u, u) (u in grid steps):
+/// the board point opposite the one seen at q + d is seen at q − d + Q(d),
+///     Q(d) = H(u, u) = H_ii u_i² + 2 H_ij u_i u_j + H_jj u_j²,   u = J⁻¹ d
+/// ([`LocalMap`] keeps each grid line's bend across itself: Q = 0 on straight lines), and
+///     q = argmin Σ_d w_d (B(q + d) − B(q − d + Q(d)))²,   d over all (2n+1)² − 1 offsets
 /// ```
-/// More accurate than gradient orthogonality on sharp, sampled edges (no bilinear phase bias);
-/// `None` when the window leaves the image or the fit does not converge within a pixel.
+/// with weights `w_d = exp(−|d|² / (2 (n/2)²))`, `B` the blurred image interpolated bicubically
+/// (no bilinear phase bias), Gauss–Newton with Levenberg damping;
+/// `sigma_px = √λ_max(s² (JᵀWJ)⁻¹)`, `s² = cost/(N − 2)`. `J`
+/// and `H` come from the grid's refined corners ([`LocalMap`]): on curved lines (a fisheye's)
+/// `Q` takes up the bend that otherwise pulls the fit towards the inside of the curves (0.017–
+/// 0.022 px on the equidistant renders of the tests without it, 0.007–0.013 px with it).
+/// `None` when the window leaves the image or the fit does not converge within 1.5 px.
 pub(super) fn refine_symmetric(
     blurred: &Plane,
     start: Vector2<f64>,
     half_width: usize,
+    map: &LocalMap,
 ) -> Option<Refined> {
+    let inverse = map.jacobian.try_inverse()?;
     let n = half_width as i64;
     let sigma = half_width as f64 / 2.0;
     let mut offsets = Vec::new();
-    for dy in 0..=n {
+    for dy in -n..=n {
         for dx in -n..=n {
-            if dy == 0 && dx <= 0 {
+            if dy == 0 && dx == 0 {
                 continue;
             }
             let d = Vector2::new(dx as f64, dy as f64);
-            offsets.push((d, (-d.norm_squared() / (2.0 * sigma * sigma)).exp()));
+            let u = inverse * d;
+            let [hii, hij, hjj] = map.hessian;
+            let partner = -d + hii * (u.x * u.x) + hij * (2.0 * u.x * u.y) + hjj * (u.y * u.y);
+            offsets.push((
+                d,
+                partner,
+                (-d.norm_squared() / (2.0 * sigma * sigma)).exp(),
+            ));
         }
     }
     let eval = |q: &Vector2<f64>| -> Option<(f64, Matrix2<f64>, Vector2<f64>)> {
         let (mut cost, mut h, mut g) = (0.0, Matrix2::zeros(), Vector2::zeros());
-        for (d, w) in &offsets {
+        for (d, b, w) in &offsets {
             let (va, ga) = bicubic(blurred, q.x + d.x, q.y + d.y)?;
-            let (vb, gb) = bicubic(blurred, q.x - d.x, q.y - d.y)?;
+            let (vb, gb) = bicubic(blurred, q.x + b.x, q.y + b.y)?;
             let (r, j) = (va - vb, ga - gb);
             cost += w * r * r;
             h += j * j.transpose() * *w;
@@ -288,6 +304,49 @@ pub(super) fn refine_symmetric(
     let cov = h.try_inverse()? * s2;
     let sigma_px = cov.symmetric_eigen().eigenvalues.max().max(0.0).sqrt();
     Some(Refined { uv: q, sigma_px })
+}
+
+/// The board-to-image map near one corner of a grid, to second order in grid steps `u`:
+/// `x(u) = x₀ + J u + ½ H(u, u)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct LocalMap {
+    /// `J = [∂x/∂i, ∂x/∂j]` (columns), pixels per grid step.
+    pub jacobian: Matrix2<f64>,
+    /// `[∂²x/∂i², ∂²x/∂i∂j, ∂²x/∂j²]`, pixels per grid step².
+    pub hessian: [Vector2<f64>; 3],
+}
+
+impl LocalMap {
+    /// The map at cell `(i, j)` of an `ni × nj` grid of corners `x` (`i + j·ni`, both sizes at
+    /// least 3) by finite differences around the nearest interior cell `(i_c, j_c)`:
+    /// `H` there, `J` carried to `(i, j)` by `J + H (i − i_c, j − j_c)`.
+    pub fn at(x: &[Vector2<f64>], ni: usize, nj: usize, i: usize, j: usize) -> LocalMap {
+        let (ic, jc) = (i.clamp(1, ni - 2), j.clamp(1, nj - 2));
+        let at = |a: usize, b: usize| x[a + b * ni];
+        let xi = (at(ic + 1, jc) - at(ic - 1, jc)) * 0.5;
+        let xj = (at(ic, jc + 1) - at(ic, jc - 1)) * 0.5;
+        let hii = at(ic + 1, jc) - at(ic, jc) * 2.0 + at(ic - 1, jc);
+        let hjj = at(ic, jc + 1) - at(ic, jc) * 2.0 + at(ic, jc - 1);
+        let hij = (at(ic + 1, jc + 1) - at(ic + 1, jc - 1) - at(ic - 1, jc + 1)
+            + at(ic - 1, jc - 1))
+            * 0.25;
+        let (di, dj) = (i as f64 - ic as f64, j as f64 - jc as f64);
+        let xi = xi + hii * di + hij * dj;
+        let xj = xj + hij * di + hjj * dj;
+        // Only the bend of each grid line across itself: the rest (foreshortening along the
+        // lines, the twist H_ij) moves points along the edges near them, where the symmetry
+        // is read, and a homography (straight lines) leaves Q = 0, the exact partner there.
+        let across = |h: Vector2<f64>, t: Vector2<f64>| {
+            let n = Vector2::new(-t.y, t.x)
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector2::zeros);
+            n * n.dot(&h)
+        };
+        LocalMap {
+            jacobian: Matrix2::from_columns(&[xi, xj]),
+            hessian: [across(hii, xi), Vector2::zeros(), across(hjj, xj)],
+        }
+    }
 }
 
 #[cfg(test)]

@@ -521,9 +521,10 @@ mod renders {
             .collect();
         for (cols, rows, mean, max) in results {
             eprintln!("equidistant {cols}×{rows}: mean {mean:.4} px, max {max:.4} px");
-            // Curved lines break the corner's symmetry a little: 0.017–0.021 px measured.
+            // The symmetric fit follows the curved lines through the grid's second-order map
+            // (0.017–0.022 px without it, 0.007–0.013 px with it).
             assert!(
-                mean <= 0.025,
+                mean <= 0.02,
                 "{cols}×{rows}: mean {mean:.4} px, max {max:.4} px"
             );
         }
