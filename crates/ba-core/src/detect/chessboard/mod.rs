@@ -84,11 +84,15 @@ pub enum Refinement {
     /// OpenCV's 23×23 window spans the neighbouring corners and its corner slides towards
     /// them, by up to 9 px on renders with known truth and on BoofCV's fisheye set
     /// (`docs/detection.md` has the figures). A corner that still moves more than 0.4 `d`
-    /// from the grid's position rejects the grid (no wrong detection).
+    /// from the grid's position rejects the grid (no wrong detection). On boards whose edges
+    /// are sharper than an edge spread of 0.7 px (`spread`: renders without blur; OpenCV's
+    /// stereo sample has 0.78–1.10 px and keeps OpenCV's corners) each corner is refined again
+    /// from there on the image blurred to a spread of 1.2 px, which removes most of the
+    /// bilinear window's phase bias (0.047 → 0.020 px mean on such renders).
     LocalWindow,
     /// Gradient orthogonality with a window kept clear of the next parallel edges
     /// (half-width ≤ `(d − 3)/√2`, `d` the local line spacing), then a fit of the corner's
-    /// central symmetry on the image
+    /// central symmetry, through the grid's local second-order map where lines curve, on the image
     /// blurred by σ = 1 px (bicubic, window half-width ≤ 4: small, since curved lines break the symmetry): no phase bias, more accurate
     /// against truth on renders; departs from OpenCV's corners by a few hundredths of a pixel.
     CentralSymmetry,
@@ -311,7 +315,30 @@ fn finish(
     let softened = match options.refinement {
         Refinement::LocalWindow => spread::edge_spread(plane, positions, ni, nj)
             .filter(|&s| s < spread::SHARP_SPREAD)
-            .map(|s| plane.gaussian_blur((spread::REFINED_SPREAD.powi(2) - s * s).sqrt())),
+            .map(|s| {
+                // Only the board's part of the image, with room for the windows and the blur.
+                let margin = 2.0 * options.refine_half_width as f64 + 8.0;
+                let (lo, hi) = positions.iter().fold(
+                    (
+                        Vector2::repeat(f64::INFINITY),
+                        Vector2::repeat(f64::NEG_INFINITY),
+                    ),
+                    |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+                );
+                let x0 = (lo.x - margin).max(0.0) as usize;
+                let y0 = (lo.y - margin).max(0.0) as usize;
+                let (part, origin) = plane.crop(
+                    x0,
+                    y0,
+                    (hi.x - lo.x + 2.0 * margin) as usize + 2,
+                    (hi.y - lo.y + 2.0 * margin) as usize + 2,
+                );
+                let sigma = (spread::REFINED_SPREAD.powi(2) - s * s).sqrt();
+                (
+                    part.gaussian_blur(sigma),
+                    Vector2::new(origin[0] as f64, origin[1] as f64),
+                )
+            }),
         _ => None,
     };
     let termination = Termination {
@@ -366,10 +393,11 @@ fn finish(
             options.refine_half_width
         };
         let mut refined = subpix::refine(plane, p, half_width, termination);
-        if let Some(softened) = &softened {
+        if let Some((softened, origin)) = &softened {
             // From OpenCV's corner, on the blurred image: the phase bias is hundredths of a
             // pixel, so a step further than SOFTENED_MAX_STEP has left the corner.
-            let again = subpix::refine(softened, refined.uv, half_width, termination);
+            let mut again = subpix::refine(softened, refined.uv - origin, half_width, termination);
+            again.uv += origin;
             if (again.uv - refined.uv).norm() <= SOFTENED_MAX_STEP {
                 refined = again;
             }

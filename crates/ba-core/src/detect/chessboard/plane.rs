@@ -44,6 +44,17 @@ impl Plane {
         Some(top * (1.0 - b) + bottom * b)
     }
 
+    /// The part `[x0, x0 + w) × [y0, y0 + h)` of the plane (clamped to it) and its origin.
+    pub fn crop(&self, x0: usize, y0: usize, w: usize, h: usize) -> (Plane, [usize; 2]) {
+        let (x0, y0) = (x0.min(self.w - 1), y0.min(self.h - 1));
+        let (w, h) = (w.min(self.w - x0).max(1), h.min(self.h - y0).max(1));
+        let mut data = Vec::with_capacity(w * h);
+        for y in y0..y0 + h {
+            data.extend_from_slice(&self.data[y * self.w + x0..y * self.w + x0 + w]);
+        }
+        (Plane { w, h, data }, [x0, y0])
+    }
+
     /// The plane convolved with a separable Gaussian of `sigma` pixels (radius ⌈2.5σ⌉, border
     /// replicated).
     pub fn gaussian_blur(&self, sigma: f64) -> Plane {
@@ -57,31 +68,36 @@ impl Plane {
         let norm: f32 = kernel.iter().sum();
         kernel.iter_mut().for_each(|k| *k /= norm);
         let (w, h) = (self.w, self.h);
-        // Horizontal pass into a padded row, then vertical pass.
-        let mut horizontal = vec![0.0_f32; w * h];
+        // Horizontal pass into a padded row, then vertical pass; each output row is summed in
+        // a row buffer and appended once (no zeroed image read back, which costs a page fault
+        // per page twice over on fresh memory).
+        let mut acc = vec![0.0_f32; w];
+        let mut horizontal = Vec::with_capacity(w * h);
         let mut padded = vec![0.0_f32; w + 2 * radius];
         for y in 0..h {
             let row = &self.data[y * w..(y + 1) * w];
             for (i, p) in padded.iter_mut().enumerate() {
                 *p = row[i.saturating_sub(radius).min(w - 1)];
             }
-            let out = &mut horizontal[y * w..(y + 1) * w];
+            acc.fill(0.0);
             for (k, weight) in kernel.iter().enumerate() {
-                for (o, p) in out.iter_mut().zip(&padded[k..k + w]) {
+                for (o, p) in acc.iter_mut().zip(&padded[k..k + w]) {
                     *o += weight * p;
                 }
             }
+            horizontal.extend_from_slice(&acc);
         }
-        let mut out = vec![0.0_f32; w * h];
+        let mut out = Vec::with_capacity(w * h);
         for y in 0..h {
-            let dst = &mut out[y * w..(y + 1) * w];
+            acc.fill(0.0);
             for (k, weight) in kernel.iter().enumerate() {
                 let yy = (y + k).saturating_sub(radius).min(h - 1);
                 let src = &horizontal[yy * w..(yy + 1) * w];
-                for (d, s) in dst.iter_mut().zip(src) {
+                for (d, s) in acc.iter_mut().zip(src) {
                     *d += weight * s;
                 }
             }
+            out.extend_from_slice(&acc);
         }
         Plane { w, h, data: out }
     }
