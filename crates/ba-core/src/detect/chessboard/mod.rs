@@ -30,6 +30,7 @@ mod junction;
 pub mod numbering;
 mod plane;
 mod saddle;
+mod spread;
 pub(crate) mod subpix;
 
 #[cfg(test)]
@@ -83,11 +84,15 @@ pub enum Refinement {
     /// OpenCV's 23×23 window spans the neighbouring corners and its corner slides towards
     /// them, by up to 9 px on renders with known truth and on BoofCV's fisheye set
     /// (`docs/detection.md` has the figures). A corner that still moves more than 0.4 `d`
-    /// from the grid's position rejects the grid (no wrong detection).
+    /// from the grid's position rejects the grid (no wrong detection). On boards whose edges
+    /// are sharper than an edge spread of 0.7 px (`spread`: renders without blur; OpenCV's
+    /// stereo sample has 0.78–1.10 px and keeps OpenCV's corners) each corner is refined again
+    /// from there on the image blurred to a spread of 1.2 px, which removes most of the
+    /// bilinear window's phase bias (0.047 → 0.020 px mean on such renders).
     LocalWindow,
     /// Gradient orthogonality with a window kept clear of the next parallel edges
     /// (half-width ≤ `(d − 3)/√2`, `d` the local line spacing), then a fit of the corner's
-    /// central symmetry on the image
+    /// central symmetry, through the grid's local second-order map where lines curve, on the image
     /// blurred by σ = 1 px (bicubic, window half-width ≤ 4: small, since curved lines break the symmetry): no phase bias, more accurate
     /// against truth on renders; departs from OpenCV's corners by a few hundredths of a pixel.
     CentralSymmetry,
@@ -124,6 +129,9 @@ const WINDOW_FRACTION: f64 = 1.0;
 const MAX_SHIFT: f64 = 0.4;
 /// With [`Refinement::LocalWindow`] the window's half-width is at most this fraction of `d`.
 const LOCAL_WINDOW_FRACTION: f64 = 0.55;
+/// Largest move (pixels) of the refinement on the blurred image of a sharp board (see
+/// [`spread`]) from the unblurred one; beyond it the unblurred corner is kept.
+const SOFTENED_MAX_STEP: f64 = 0.5;
 /// Largest window half-width of the central-symmetry refinement.
 const SYMMETRIC_HALF_WIDTH: usize = 4;
 /// At most this many seeds are grown before giving up.
@@ -301,12 +309,49 @@ fn finish(
     // The image the central-symmetry fit reads (only in that mode).
     let sharp =
         (options.refinement == Refinement::CentralSymmetry).then(|| plane.gaussian_blur(1.0));
+    // The image the gradient-orthogonality step reads: the image itself, but for the default
+    // on boards whose edges are sharper than its bilinear window can read without a phase
+    // bias, blurred to an edge spread of `REFINED_SPREAD` (see `spread`).
+    let softened = match options.refinement {
+        Refinement::LocalWindow => spread::edge_spread(plane, positions, ni, nj)
+            .filter(|&s| s < spread::SHARP_SPREAD)
+            .map(|s| {
+                // Only the board's part of the image, with room for the windows and the blur.
+                let margin = 2.0 * options.refine_half_width as f64 + 8.0;
+                let (lo, hi) = positions.iter().fold(
+                    (
+                        Vector2::repeat(f64::INFINITY),
+                        Vector2::repeat(f64::NEG_INFINITY),
+                    ),
+                    |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+                );
+                let x0 = (lo.x - margin).max(0.0) as usize;
+                let y0 = (lo.y - margin).max(0.0) as usize;
+                let (part, origin) = plane.crop(
+                    x0,
+                    y0,
+                    (hi.x - lo.x + 2.0 * margin) as usize + 2,
+                    (hi.y - lo.y + 2.0 * margin) as usize + 2,
+                );
+                let sigma = (spread::REFINED_SPREAD.powi(2) - s * s).sqrt();
+                (
+                    part.gaussian_blur(sigma),
+                    Vector2::new(origin[0] as f64, origin[1] as f64),
+                )
+            }),
+        _ => None,
+    };
     let termination = Termination {
         max_iterations: options.refine_max_iterations.max(1),
         epsilon: options.refine_epsilon,
     };
-    let mut out = Vec::with_capacity(order.len());
+    let mut id_of = vec![0; order.len()];
     for (id, &k) in order.iter().enumerate() {
+        id_of[k] = id;
+    }
+    // The gradient step for every corner (in grid order), with its window's half-width.
+    let mut refined_all = Vec::with_capacity(positions.len());
+    for (k, &id) in id_of.iter().enumerate() {
         let p = positions[k];
         let (i, j) = (k % ni, k / ni);
         let neighbour = |di: i64, dj: i64| -> Option<Vector2<f64>> {
@@ -348,6 +393,15 @@ fn finish(
             options.refine_half_width
         };
         let mut refined = subpix::refine(plane, p, half_width, termination);
+        if let Some((softened, origin)) = &softened {
+            // From OpenCV's corner, on the blurred image: the phase bias is hundredths of a
+            // pixel, so a step further than SOFTENED_MAX_STEP has left the corner.
+            let mut again = subpix::refine(softened, refined.uv - origin, half_width, termination);
+            again.uv += origin;
+            if (again.uv - refined.uv).norm() <= SOFTENED_MAX_STEP {
+                refined = again;
+            }
+        }
         // A corner that ends a large part of the spacing away from the grid's position has
         // slid towards a neighbour: the grid is rejected rather than returned wrong. (Not in
         // OpenCV's mode, whose window slides by design where it spans the next corners.)
@@ -358,17 +412,26 @@ fn finish(
                  {MAX_SHIFT} of the {spacing:.1}-px spacing"
             ));
         }
-        if let Some(sharp) = &sharp {
-            let hw = half_width.min(SYMMETRIC_HALF_WIDTH);
-            if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw) {
-                refined = better;
+        refined_all.push((refined, half_width));
+    }
+    // The central-symmetry fit, through the second-order map of the refined grid.
+    if let Some(sharp) = &sharp {
+        let uv: Vec<Vector2<f64>> = refined_all.iter().map(|(r, _)| r.uv).collect();
+        for (k, (refined, half_width)) in refined_all.iter_mut().enumerate() {
+            let hw = (*half_width).min(SYMMETRIC_HALF_WIDTH);
+            let map = subpix::LocalMap::at(&uv, ni, nj, k % ni, k / ni);
+            if let Some(better) = subpix::refine_symmetric(sharp, refined.uv, hw, &map) {
+                *refined = better;
             }
         }
-        out.push(DetectedPoint {
-            id,
-            uv: [refined.uv.x, refined.uv.y],
-            sigma_px: refined.sigma_px,
-        });
     }
-    Ok(out)
+    Ok(order
+        .iter()
+        .enumerate()
+        .map(|(id, &k)| DetectedPoint {
+            id,
+            uv: [refined_all[k].0.uv.x, refined_all[k].0.uv.y],
+            sigma_px: refined_all[k].0.sigma_px,
+        })
+        .collect())
 }
