@@ -102,7 +102,9 @@ DELIBERATE: dict[str, str] = {
     "calibrate-thesis-two-plane": _VALIDITY,
     "calibrate-thesis-two-plane-json": _VALIDITY,
     **{
-        name: "#12 outliers named by default: the screening's note (stderr, `notes`), the "
+        name: ("" if name in ("calibrate-chessboard-yaml", "calibrate-opencv-stereo-auto-brown")
+               else _VALIDITY + "; ")
+        + "#12 outliers named by default: the screening's note (stderr, `notes`), the "
         "`outliers` object of the summary and the calibration file, the robust passes in "
         "`solves`/`iterations_total`, the covariance block written by default; with outliers "
         "found (real data) they are left out of the fit"
@@ -135,6 +137,7 @@ DELIBERATE: dict[str, str] = {
         "--no-propagate-calibration say otherwise"
         for name in (
             "reconstruct-opencv",
+            "reconstruct-opencv-dlt",
             "reconstruct-opencv-norefine",
             "reconstruct-opencv-reversed-keys",
             "reconstruct-own-calibration",
