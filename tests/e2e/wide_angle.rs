@@ -581,6 +581,9 @@ fn kb4_reaches_the_fisheye_optimum_on_all_26_views_of_the_boofcv_set() {
         s(&obs),
         "--model",
         "kb4",
+        // OpenCV's optimum uses every corner; the default leaves out the corners it names.
+        "--outliers",
+        "keep",
         "-o",
         s(&cal_p),
         "-q",

@@ -88,6 +88,18 @@ pub struct Layout {
     pub joint: bool,
 }
 
+impl Layout {
+    /// `cam_from_target` of the view in pose slot `slot` seen by camera `camera`: the slot's
+    /// pose, composed with the camera's `rig_from_camera` in a joint layout.
+    pub fn cam_from_target(&self, state: &FitState, camera: usize, slot: usize) -> Pose {
+        if self.joint {
+            state.rig_from_camera[camera].inverse() * state.poses[slot]
+        } else {
+            state.poses[slot]
+        }
+    }
+}
+
 /// The values a fit reads and writes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitState {

@@ -173,11 +173,7 @@ fn residuals_at(
                 continue;
             };
             let c = view.camera;
-            let cam_from_target = if layout.joint {
-                state.rig_from_camera[c].inverse() * state.poses[slot]
-            } else {
-                state.poses[slot]
-            };
+            let cam_from_target = layout.cam_from_target(state, c, slot);
             for (p, x) in view.points.iter().enumerate() {
                 let r = cameras[c]
                     .project(&cam_from_target.transform_point(x))

@@ -114,11 +114,7 @@ pub fn residuals(
             continue;
         };
         let c = view.camera;
-        let cam_from_target = if layout.joint {
-            state.rig_from_camera[c].inverse() * state.poses[slot]
-        } else {
-            state.poses[slot]
-        };
+        let cam_from_target = layout.cam_from_target(state, c, slot);
         let x = cam_from_target.transform_point(&view.points[p]);
         let r = cameras[c]
             .project(&x)

@@ -189,18 +189,7 @@ pub fn output_map(
             height,
         );
     }
-    if matches!(camera, Camera::Bal(_)) {
-        return Err(Error::Invalid(
-            "the `bal` model (looking down −z) cannot be undistorted".into(),
-        ));
-    }
-    if source_width == 0 || source_height == 0 || width == 0 || height == 0 {
-        return Err(Error::Invalid(format!(
-            "cannot map a {source_width}×{source_height} image onto {width}×{height}"
-        )));
-    }
-    crate::limits::check_image("the undistorted image", width, height, 24)
-        .map_err(|e| Error::invalid_argument("width × height", e.to_string()))?;
+    super::remap::check_map_request(camera, source_width, source_height, width, height)?;
     let k = new.camera.params();
     let (w_max, h_max) = (
         f64::from(source_width) - 1.0,

@@ -52,16 +52,15 @@ impl PixelMap {
     }
 }
 
-/// The map from the new pinhole camera `new` (a `width × height` output) into the
-/// `source_width × source_height` image of `camera`; see the [module documentation](self).
-pub fn undistortion_map(
+/// Refuses a map that cannot be made: the `bal` model, an empty image, an output beyond the
+/// memory budget (checked before allocating).
+pub(crate) fn check_map_request(
     camera: &Camera,
     source_width: u32,
     source_height: u32,
-    new: &Pinhole,
     width: u32,
     height: u32,
-) -> Result<PixelMap> {
+) -> Result<()> {
     if matches!(camera, Camera::Bal(_)) {
         return Err(Error::Invalid(
             "the `bal` model (looking down −z) cannot be undistorted".into(),
@@ -74,6 +73,20 @@ pub fn undistortion_map(
     }
     crate::limits::check_image("the undistorted image", width, height, 24)
         .map_err(|e| Error::invalid_argument("width × height", e.to_string()))?;
+    Ok(())
+}
+
+/// The map from the new pinhole camera `new` (a `width × height` output) into the
+/// `source_width × source_height` image of `camera`; see the [module documentation](self).
+pub fn undistortion_map(
+    camera: &Camera,
+    source_width: u32,
+    source_height: u32,
+    new: &Pinhole,
+    width: u32,
+    height: u32,
+) -> Result<PixelMap> {
+    check_map_request(camera, source_width, source_height, width, height)?;
     let k = new.params();
     let (w_max, h_max) = (
         f64::from(source_width) - 1.0,
