@@ -19,7 +19,7 @@
 //! ```
 //! With several cameras the lattice is searched camera by camera in one pass (each camera's
 //! candidates with the cameras before it at their choice, those after at their start). `held-out` falls back
-//! to `bic` when the data have too few frames ([`super::held_out::MIN_FRAMES`]). A candidate
+//! to `bic` when the data have too few frames (`held_out::MIN_FRAMES`). A candidate
 //! whose fit is rank deficient is skipped and reported. With a robust loss, `S` is twice the
 //! robust cost (an approximation). The default criterion was chosen by the simulation study
 //! of `scripts/study_model_selection.py` (docs/calibration.md).

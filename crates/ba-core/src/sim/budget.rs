@@ -24,7 +24,7 @@ pub const CAMERA_BYTES: u64 = 4096;
 pub const RENDERED_VIEW_BYTES: u64 = 1280 * 960 * 6;
 
 /// Checks the counts of `preset` (with rendered images when `images`) against the memory
-/// budget; see the [module documentation](self). The error is an
+/// budget; see the module documentation of `sim::budget`. The error is an
 /// [`Error::InvalidArgument`] naming the option.
 pub fn check_budget(preset: &Preset, images: bool) -> Result<()> {
     let over = |option: &str, e: Exceeded| Error::invalid_argument(option, e.to_string());

@@ -67,7 +67,7 @@ pub struct ChessboardOptions {
     /// One camera or a stereo rig.
     pub rig: RigKind,
     /// Horizontal field of view in degrees, in (0, 360): the focal lengths are scaled to it
-    /// and the boards spread over the field (see the [module documentation](self)). `None`:
+    /// and the boards spread over the field (see the module documentation of `sim::chessboard`). `None`:
     /// the default lens (fx 1000) and placement.
     pub fov_deg: Option<f64>,
     /// Largest tilt of the board out of the fronto-parallel pose, degrees (default 45; small
@@ -157,8 +157,8 @@ const RATIONAL_PRISM: &[Term] = &[
 ];
 
 /// The camera of model `model` (a registry name) on side `side` (0 left, 1 right), built
-/// through the camera-model registry: the start from the pinhole `K` of [`PINHOLE_TRUTH`]
-/// (one focal length, `fx`, for models with one), then the terms of [`LENSES`]. With
+/// through the camera-model registry: the start from the pinhole `K` of `PINHOLE_TRUTH`
+/// (one focal length, `fx`, for models with one), then the terms of `LENSES`. With
 /// `fov_deg` the focal lengths are scaled so that a ray `fov_deg / 2` off the axis, in the
 /// horizontal plane, lands `(W − 1)/2` pixels from the principal point: the horizontal field
 /// of view is `fov_deg` (see [`ChessboardOptions::fov_deg`]).
