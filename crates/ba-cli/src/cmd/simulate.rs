@@ -25,6 +25,9 @@ use ba_core::sim::{
 
 use super::outputs as out;
 
+mod values;
+use values::{field_of_view, non_negative, positive, tilt};
+
 /// The presets `--preset` accepts.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum PresetArg {
@@ -62,40 +65,6 @@ pub enum DistortionArg {
 /// calibrated.
 fn model_parser() -> clap::builder::PossibleValuesParser {
     clap::builder::PossibleValuesParser::new(sim::chessboard_models())
-}
-
-fn field_of_view(s: &str) -> Result<f64, String> {
-    let x: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
-    if x.is_finite() && x > 0.0 && x < 360.0 {
-        Ok(x)
-    } else {
-        Err(format!("`{s}` must be a number of degrees in (0, 360)"))
-    }
-}
-
-fn non_negative(s: &str) -> Result<f64, String> {
-    let x: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
-    if x.is_finite() && x >= 0.0 {
-        Ok(x)
-    } else {
-        Err(format!("`{s}` must be a finite number ≥ 0"))
-    }
-}
-
-fn positive(s: &str) -> Result<f64, String> {
-    let x: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
-    if x.is_finite() && x > 0.0 {
-        Ok(x)
-    } else {
-        Err(format!("`{s}` must be a finite number > 0"))
-    }
-}
-
-fn tilt(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(x) if x > 0.0 && x <= 80.0 => Ok(x),
-        _ => Err(format!("`{s}` must be a number of degrees in (0, 80]")),
-    }
 }
 
 /// Flags of `bacal simulate`.

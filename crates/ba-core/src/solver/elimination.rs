@@ -25,7 +25,7 @@
 //! unless the estimate is clearly better (every choice reaches the same minimum; only the
 //! rounding differs).
 
-use super::linear::block_factor_flops;
+use super::flops::block_factor_flops;
 use super::options::{LinearSolver, SolveOptions};
 use super::problem::{BlockKind, Problem};
 

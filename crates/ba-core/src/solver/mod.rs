@@ -52,6 +52,7 @@ pub mod bal;
 pub mod check;
 pub(crate) mod elimination;
 pub(crate) mod evaluate;
+pub(crate) mod flops;
 pub(crate) mod linear;
 pub(crate) mod lm;
 pub mod loss;

@@ -290,6 +290,73 @@ fn clear_half_width(spacing: f64) -> usize {
         .max(2)
 }
 
+/// For the default refinement on a board whose edges are sharper than its bilinear window can
+/// read without a phase bias (see `spread`): the board's part of the image blurred to an edge
+/// spread of `REFINED_SPREAD`, with the part's origin in the image; `None` otherwise.
+fn softened_board(
+    plane: &Plane,
+    positions: &[Vector2<f64>],
+    ni: usize,
+    nj: usize,
+    options: &ChessboardOptions,
+) -> Option<(Plane, Vector2<f64>)> {
+    spread::edge_spread(plane, positions, ni, nj)
+        .filter(|&s| s < spread::SHARP_SPREAD)
+        .map(|s| {
+            // Only the board's part of the image, with room for the windows and the blur.
+            let margin = 2.0 * options.refine_half_width as f64 + 8.0;
+            let (lo, hi) = positions.iter().fold(
+                (
+                    Vector2::repeat(f64::INFINITY),
+                    Vector2::repeat(f64::NEG_INFINITY),
+                ),
+                |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+            );
+            let x0 = (lo.x - margin).max(0.0) as usize;
+            let y0 = (lo.y - margin).max(0.0) as usize;
+            let (part, origin) = plane.crop(
+                x0,
+                y0,
+                (hi.x - lo.x + 2.0 * margin) as usize + 2,
+                (hi.y - lo.y + 2.0 * margin) as usize + 2,
+            );
+            let sigma = (spread::REFINED_SPREAD.powi(2) - s * s).sqrt();
+            (
+                part.gaussian_blur(sigma),
+                Vector2::new(origin[0] as f64, origin[1] as f64),
+            )
+        })
+}
+
+/// The smallest distance between neighbouring parallel grid lines at grid position `k` (of an
+/// `ni × nj` grid), over the steps to the neighbours on either side; infinite without
+/// neighbours in both directions.
+fn local_spacing(positions: &[Vector2<f64>], ni: usize, nj: usize, k: usize) -> f64 {
+    let p = positions[k];
+    let (i, j) = (k % ni, k / ni);
+    let neighbour = |di: i64, dj: i64| -> Option<Vector2<f64>> {
+        let (a, b) = (i as i64 + di, j as i64 + dj);
+        (a >= 0 && b >= 0 && (a as usize) < ni && (b as usize) < nj)
+            .then(|| positions[a as usize + b as usize * ni])
+    };
+    let steps = |a: Option<Vector2<f64>>, b: Option<Vector2<f64>>| {
+        [a.map(|q| q - p), b.map(|q| p - q)]
+            .into_iter()
+            .flatten()
+            .collect::<Vec<_>>()
+    };
+    let along_i = steps(neighbour(1, 0), neighbour(-1, 0));
+    let along_j = steps(neighbour(0, 1), neighbour(0, -1));
+    let mut spacing = f64::INFINITY;
+    for g in &along_i {
+        for h in &along_j {
+            let cross = (g.x * h.y - g.y * h.x).abs();
+            spacing = spacing.min(cross / g.norm().max(h.norm()).max(1e-12));
+        }
+    }
+    spacing
+}
+
 /// Numbers and refines a complete grid.
 #[allow(clippy::too_many_arguments)]
 fn finish(
@@ -313,32 +380,7 @@ fn finish(
     // on boards whose edges are sharper than its bilinear window can read without a phase
     // bias, blurred to an edge spread of `REFINED_SPREAD` (see `spread`).
     let softened = match options.refinement {
-        Refinement::LocalWindow => spread::edge_spread(plane, positions, ni, nj)
-            .filter(|&s| s < spread::SHARP_SPREAD)
-            .map(|s| {
-                // Only the board's part of the image, with room for the windows and the blur.
-                let margin = 2.0 * options.refine_half_width as f64 + 8.0;
-                let (lo, hi) = positions.iter().fold(
-                    (
-                        Vector2::repeat(f64::INFINITY),
-                        Vector2::repeat(f64::NEG_INFINITY),
-                    ),
-                    |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-                );
-                let x0 = (lo.x - margin).max(0.0) as usize;
-                let y0 = (lo.y - margin).max(0.0) as usize;
-                let (part, origin) = plane.crop(
-                    x0,
-                    y0,
-                    (hi.x - lo.x + 2.0 * margin) as usize + 2,
-                    (hi.y - lo.y + 2.0 * margin) as usize + 2,
-                );
-                let sigma = (spread::REFINED_SPREAD.powi(2) - s * s).sqrt();
-                (
-                    part.gaussian_blur(sigma),
-                    Vector2::new(origin[0] as f64, origin[1] as f64),
-                )
-            }),
+        Refinement::LocalWindow => softened_board(plane, positions, ni, nj, options),
         _ => None,
     };
     let termination = Termination {
@@ -353,29 +395,7 @@ fn finish(
     let mut refined_all = Vec::with_capacity(positions.len());
     for (k, &id) in id_of.iter().enumerate() {
         let p = positions[k];
-        let (i, j) = (k % ni, k / ni);
-        let neighbour = |di: i64, dj: i64| -> Option<Vector2<f64>> {
-            let (a, b) = (i as i64 + di, j as i64 + dj);
-            (a >= 0 && b >= 0 && (a as usize) < ni && (b as usize) < nj)
-                .then(|| positions[a as usize + b as usize * ni])
-        };
-        // The smallest distance between neighbouring parallel grid lines here, over the
-        // steps to the neighbours on either side.
-        let steps = |a: Option<Vector2<f64>>, b: Option<Vector2<f64>>| {
-            [a.map(|q| q - p), b.map(|q| p - q)]
-                .into_iter()
-                .flatten()
-                .collect::<Vec<_>>()
-        };
-        let along_i = steps(neighbour(1, 0), neighbour(-1, 0));
-        let along_j = steps(neighbour(0, 1), neighbour(0, -1));
-        let mut spacing = f64::INFINITY;
-        for g in &along_i {
-            for h in &along_j {
-                let cross = (g.x * h.y - g.y * h.x).abs();
-                spacing = spacing.min(cross / g.norm().max(h.norm()).max(1e-12));
-            }
-        }
+        let spacing = local_spacing(positions, ni, nj, k);
         let half_width = if spacing.is_finite() {
             // OpenCV's mode keeps OpenCV's window as long as it fits in a square; the local
             // window stays within half a square of the corner; the symmetric mode keeps the
