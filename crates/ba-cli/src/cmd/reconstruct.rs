@@ -44,8 +44,8 @@ use super::outputs as out;
 mod summary;
 mod uncertainty;
 
-pub use uncertainty::SigmaArg;
-use uncertainty::{CovarianceUse, parse_sigma, rig_covariance, sigma};
+use ba_core::reconstruct::{CovarianceUse, SigmaSource};
+use uncertainty::{rig_covariance, sigma};
 
 fn non_negative(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -87,8 +87,8 @@ pub struct Args {
     /// Pixel σ: a number of pixels for every view, `calibration` for the calibration's σ0
     /// times each view's `sigma_px`, `observations` for each view's `sigma_px` (else 1 px).
     /// Default: `calibration` when the calibration has a `sigma0`, else `observations`.
-    #[arg(long, value_parser = parse_sigma)]
-    pub sigma_px: Option<SigmaArg>,
+    #[arg(long, value_parser = SigmaSource::parse)]
+    pub sigma_px: Option<SigmaSource>,
     /// The linear estimate refined by least squares.
     #[arg(long, value_enum, default_value = "ray-intersection")]
     pub linear: LinearArg,
@@ -126,7 +126,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
     })?;
 
-    let (sigma_px, sigma_scale, sigma_source) = sigma(&args, &cal)?;
+    let pixel_sigma = sigma(&args, &cal)?;
+    let sigma_source = pixel_sigma.source;
     let options = ReconstructOptions {
         triangulation: TriangulationOptions {
             linear: match args.linear {
@@ -136,8 +137,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             refine: (!args.no_refine).then(Default::default),
             near_parallel_deg: args.near_parallel_deg,
         },
-        sigma_px,
-        sigma_scale,
+        sigma_px: pixel_sigma.per_view,
+        sigma_scale: pixel_sigma.scale,
     };
     let (rig_covariance, covariance_use, unlisted) = rig_covariance(&args, &cal, &rig)?;
 
@@ -186,7 +187,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let settings = ReportSettings {
             sigma: (
                 sigma_source,
-                sigma_px.or((sigma_source == "calibration").then_some(sigma_scale)),
+                pixel_sigma
+                    .per_view
+                    .or((sigma_source == "calibration").then_some(pixel_sigma.scale)),
             ),
             calibration_covariance: covariance_use.name(),
             unlisted: &unlisted,

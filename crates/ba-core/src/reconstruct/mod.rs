@@ -27,6 +27,7 @@ pub mod report;
 pub mod rig;
 pub mod target_error;
 pub mod tracks;
+pub mod uncertainty;
 
 #[cfg(test)]
 mod tests;
@@ -37,6 +38,9 @@ use rayon::prelude::*;
 pub use rig::{POSE_TANGENT_NAMES, Rig, RigCamera, RigCovariance, camera_from_calibration};
 pub use target_error::{DistanceStats, FrameFit, TargetAccuracy, rigid_fit, target_accuracy};
 pub use tracks::{PointKey, PointTrack, PointView};
+pub use uncertainty::{
+    CovarianceUse, PixelSigma, Sigma0Problem, SigmaSource, calibration_covariance, pixel_sigma,
+};
 
 use crate::io::observations::{DEFAULT_SIGMA_PX, Observations};
 use crate::triangulation::{
